@@ -1,0 +1,313 @@
+"""Time-stepping kernels: N sample paths advanced in one parallel numba call.
+
+Three schemes, each with its declared orders (``SCHEMES``):
+
+``euler_maruyama``
+    z_{n+1} = z_n + f(z_n, t_n) dt + g dW_n.  Strong order 1.0 here, not the general
+    0.5: the noise is additive in Model A, and in Model B its coefficient
+    g = M^-1(alpha) [epsilon, 0] depends only on alpha, which carries no noise, so the
+    Milstein correction g . grad g vanishes.  Weak order 1.0.  It adds energy to a lightly
+    damped mode unless omega dt < 2 zeta, which the step-size check enforces.
+``heun``
+    Stochastic Heun (trapezoidal predictor-corrector): predictor
+    z~ = z_n + f(z_n, t_n) dt + g dW_n, then
+    z_{n+1} = z_n + [f(z_n, t_n) + f(z~, t_{n+1})] dt/2 + [g(z_n) + g(z~)] dW_n / 2.
+    Strong order 1.0, weak order 2.0 for this additive noise.
+``rk4``
+    Classical Runge-Kutta for the deterministic case (no white noise; the JONSWAP sea is a
+    smooth random function, so its paths are ODEs): order 4.
+
+Both stochastic schemes are written with the white noise entering as the constant force
+s_n = epsilon dW_n / dt during the step, since f is affine in the external force:
+f(z, f_e + s_n) dt = f(z, f_e) dt + g(z) dW_n exactly.  With the shaping filter the noise
+drives the filter state w2 instead.
+
+The harmonic part of the force is the same for every path, so each call tabulates it once
+at the half steps t_0 + j dt/2 and the path loops read the table.  The Gaussian of path i
+at global step n is :func:`offshore_gym.rng.normal_draw` of (key, i, n): results do not
+depend on the number of threads nor on how the paths or the steps are cut into calls.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit, prange
+
+from .models import CRANE, barge_accel, crane_accel
+from .rng import normal_draw, path_stream
+
+__all__ = ["Scheme", "SCHEMES", "EM", "HEUN", "RK4", "W_SIZE"]
+
+EM, HEUN, RK4 = 0, 1, 2
+
+# Layout of the packed forcing vector w (float64) the kernels read.
+W_A, W_OMEGA, W_KR, W_KI, W_MEAN, W_EPS, W_NOISE, W_FW, W_FL, W_FK = range(10)
+W_SIZE = 10
+NOISE_NONE, NOISE_WHITE, NOISE_FILTERED, NOISE_JONSWAP = 0, 1, 2, 3
+
+
+@dataclass(frozen=True)
+class Scheme:
+    """A time-stepping scheme and what it promises.
+
+    ``stability`` holds the coefficients of its stability polynomial R(h lambda) =
+    sum_k c_k (h lambda)^k for the linear test equation z' = lambda z.
+    """
+
+    name: str
+    code: int
+    strong_order: float | None
+    weak_order: float | None
+    ode_order: float
+    stochastic: bool
+    stability: tuple[float, ...]
+
+    def amplification(self, h_lambda: np.ndarray) -> np.ndarray:
+        """|R(h lambda)|: growth factor per step of a mode with eigenvalue lambda."""
+        z = np.asarray(h_lambda, dtype=complex)
+        return np.abs(np.polyval(self.stability[::-1], z))
+
+
+SCHEMES: dict[str, Scheme] = {
+    "euler_maruyama": Scheme("euler_maruyama", EM, 1.0, 1.0, 1.0, True, (1.0, 1.0)),
+    "heun": Scheme("heun", HEUN, 1.0, 2.0, 2.0, True, (1.0, 1.0, 0.5)),
+    "rk4": Scheme("rk4", RK4, None, None, 4.0, False, (1.0, 1.0, 0.5, 1.0 / 6.0, 1.0 / 24.0)),
+}
+
+
+@njit(cache=True, inline="always")
+def _jonswap(t, i, jfreq, jamp, phases):
+    acc = 0.0
+    for k in range(jfreq.shape[0]):
+        acc += jamp[k] * np.cos(jfreq[k] * t + phases[i, k])
+    return acc
+
+
+@njit(cache=True, inline="always")
+def _filter_rates(w1, w2, s, w):
+    wf = w[W_FW]
+    return w2, -wf * wf * w1 - 2.0 * w[W_FL] * wf * w2 + s
+
+
+@njit(cache=True, inline="always")
+def _barge_f(x, v, w1, w2, fw, s, uT, p, w, noise):
+    """Rates of (X, X', w1, w2) under wave force fw, noise force/drive s, thrust uT."""
+    if noise == NOISE_FILTERED:
+        dw1, dw2 = _filter_rates(w1, w2, s, w)
+        fr = w[W_FK] * w2
+    else:
+        dw1, dw2, fr = 0.0, 0.0, s
+    return v, barge_accel(x, v, fw + fr + uT, p), dw1, dw2
+
+
+@njit(cache=True, inline="always")
+def _crane_f(x, a, v, o, w1, w2, fw, s, uT, uL, p, w, noise):
+    if noise == NOISE_FILTERED:
+        dw1, dw2 = _filter_rates(w1, w2, s, w)
+        fr = w[W_FK] * w2
+    else:
+        dw1, dw2, fr = 0.0, 0.0, s
+    xdd, add = crane_accel(x, a, v, o, fw + fr + uT, uL, p)
+    return v, o, xdd, add, dw1, dw2
+
+
+@njit(cache=True, inline="always")
+def _wave(table, j, t, i, jfreq, jamp, phases, noise):
+    f = table[j]
+    if noise == NOISE_JONSWAP:
+        f += _jonswap(t, i, jfreq, jamp, phases)
+    return f
+
+
+@njit(cache=True)
+def _harmonic_table(t0, dt, n_steps, w):
+    # harmonic force at the half steps t0 + j dt / 2, shared by all paths
+    table = np.empty(2 * n_steps + 1)
+    for j in range(2 * n_steps + 1):
+        tj = t0 + 0.5 * j * dt
+        table[j] = (
+            w[W_A] * (w[W_KR] * np.cos(w[W_OMEGA] * tj) + w[W_KI] * np.sin(w[W_OMEGA] * tj))
+            + w[W_MEAN]
+        )
+    return table
+
+
+#: Paths advanced together by one thread: independent dependency chains that the CPU
+#: overlaps (the step of a single path is latency-bound).
+BLOCK = 8
+
+
+@njit(cache=True, parallel=True)
+def advance_barge(z, t_start, k0, n_steps, dt, p, w, scheme, key, path0, u, jfreq, jamp,
+                  phases, maxabs, bad):
+    """Advance every barge path of ``z`` (N, 2 or 4) in place by ``n_steps`` steps.
+
+    Step n of this call is global step k0 + n at time t_start + (k0 + n) dt.  ``u`` holds
+    the thrust per path in column 0, or one row for all.  ``maxabs`` (N, 2), if it has
+    rows, receives the running maximum of |X| and |X'|.  ``bad[i]`` is set to 1 when path
+    i is not finite at the end of the call, else 0.
+    """
+    noise = int(w[W_NOISE])
+    filt = noise == NOISE_FILTERED
+    eps = w[W_EPS]
+    stoch = scheme != RK4 and eps > 0.0
+    scale = eps / np.sqrt(dt)
+    track = maxabs.shape[0] > 0
+    u_stride = np.int64(0) if u.shape[0] == 1 else np.int64(1)
+    t0 = t_start + k0 * dt
+    table = _harmonic_table(t0, dt, n_steps, w)
+    h, hh = dt, 0.5 * dt
+    n_paths = z.shape[0]
+    n_blocks = (n_paths + BLOCK - 1) // BLOCK
+    for blk in prange(n_blocks):
+        lo = blk * BLOCK
+        nb = min(BLOCK, n_paths - lo)
+        st = np.empty(7 * BLOCK)  # x, v, w1, w2, |x|max, |v|max, thrust of each path
+        streams = np.empty(BLOCK, dtype=np.uint64)
+        for b in range(nb):
+            i = lo + b
+            st[b], st[BLOCK + b] = z[i, 0], z[i, 1]
+            st[2 * BLOCK + b] = z[i, 2] if filt else 0.0
+            st[3 * BLOCK + b] = z[i, 3] if filt else 0.0
+            st[4 * BLOCK + b] = maxabs[i, 0] if track else 0.0
+            st[5 * BLOCK + b] = maxabs[i, 1] if track else 0.0
+            st[6 * BLOCK + b] = u[np.int64(i) * u_stride, 0]
+            streams[b] = path_stream(key, path0 + i)
+        for n in range(n_steps):
+            t = t0 + n * h
+            for b in range(nb):
+                i = lo + b
+                x, v = st[b], st[BLOCK + b]
+                w1, w2 = st[2 * BLOCK + b], st[3 * BLOCK + b]
+                uT = st[6 * BLOCK + b]
+                s = scale * normal_draw(streams[b], k0 + n) if stoch else 0.0
+                f0 = _wave(table, 2 * n, t, i, jfreq, jamp, phases, noise)
+                f2 = _wave(table, 2 * n + 2, t + h, i, jfreq, jamp, phases, noise)
+                k1x, k1v, k1a, k1b = _barge_f(x, v, w1, w2, f0, s, uT, p, w, noise)
+                if scheme == EM:
+                    x, v, w1, w2 = x + h * k1x, v + h * k1v, w1 + h * k1a, w2 + h * k1b
+                elif scheme == HEUN:
+                    k2x, k2v, k2a, k2b = _barge_f(x + h * k1x, v + h * k1v, w1 + h * k1a,
+                                                  w2 + h * k1b, f2, s, uT, p, w, noise)
+                    x += hh * (k1x + k2x)
+                    v += hh * (k1v + k2v)
+                    w1 += hh * (k1a + k2a)
+                    w2 += hh * (k1b + k2b)
+                else:
+                    f1 = _wave(table, 2 * n + 1, t + hh, i, jfreq, jamp, phases, noise)
+                    k2x, k2v, k2a, k2b = _barge_f(x + hh * k1x, v + hh * k1v, w1 + hh * k1a,
+                                                  w2 + hh * k1b, f1, s, uT, p, w, noise)
+                    k3x, k3v, k3a, k3b = _barge_f(x + hh * k2x, v + hh * k2v, w1 + hh * k2a,
+                                                  w2 + hh * k2b, f1, s, uT, p, w, noise)
+                    k4x, k4v, k4a, k4b = _barge_f(x + h * k3x, v + h * k3v, w1 + h * k3a,
+                                                  w2 + h * k3b, f2, s, uT, p, w, noise)
+                    x += h / 6.0 * (k1x + 2.0 * (k2x + k3x) + k4x)
+                    v += h / 6.0 * (k1v + 2.0 * (k2v + k3v) + k4v)
+                    w1 += h / 6.0 * (k1a + 2.0 * (k2a + k3a) + k4a)
+                    w2 += h / 6.0 * (k1b + 2.0 * (k2b + k3b) + k4b)
+                st[b], st[BLOCK + b] = x, v
+                st[2 * BLOCK + b], st[3 * BLOCK + b] = w1, w2
+                if track:
+                    st[4 * BLOCK + b] = max(st[4 * BLOCK + b], abs(x))
+                    st[5 * BLOCK + b] = max(st[5 * BLOCK + b], abs(v))
+        for b in range(nb):
+            i = lo + b
+            x, v = st[b], st[BLOCK + b]
+            z[i, 0], z[i, 1] = x, v
+            if filt:
+                z[i, 2], z[i, 3] = st[2 * BLOCK + b], st[3 * BLOCK + b]
+            if track:
+                maxabs[i, 0], maxabs[i, 1] = st[4 * BLOCK + b], st[5 * BLOCK + b]
+            bad[i] = 0 if (np.isfinite(x) and np.isfinite(v)) else 1
+
+
+@njit(cache=True, parallel=True)
+def advance_crane(z, t_start, k0, n_steps, dt, p, w, scheme, key, path0, u, jfreq, jamp,
+                  phases, maxabs, bad):
+    """As :func:`advance_barge` for the crane: z (N, 4 or 6), u (N or 1, 2) = (u_T, u_L),
+    maxabs (N, 4) of |X|, |alpha|, |X'|, |alpha'|."""
+    noise = int(w[W_NOISE])
+    filt = noise == NOISE_FILTERED
+    eps = w[W_EPS]
+    stoch = scheme != RK4 and eps > 0.0
+    scale = eps / np.sqrt(dt)
+    track = maxabs.shape[0] > 0
+    u_stride = np.int64(0) if u.shape[0] == 1 else np.int64(1)
+    t0 = t_start + k0 * dt
+    table = _harmonic_table(t0, dt, n_steps, w)
+    h, hh, c6 = dt, 0.5 * dt, dt / 6.0
+    n_paths = z.shape[0]
+    n_blocks = (n_paths + BLOCK - 1) // BLOCK
+    for blk in prange(n_blocks):
+        lo = blk * BLOCK
+        nb = min(BLOCK, n_paths - lo)
+        # rows: x, alpha, x', alpha', w1, w2, four running maxima, u_T, u_L
+        st = np.zeros((12, BLOCK))
+        streams = np.empty(BLOCK, dtype=np.uint64)
+        for b in range(nb):
+            i = lo + b
+            for j in range(4):
+                st[j, b] = z[i, j]
+                if track:
+                    st[6 + j, b] = maxabs[i, j]
+            if filt:
+                st[4, b], st[5, b] = z[i, 4], z[i, 5]
+            iu = np.int64(i) * u_stride
+            st[10, b], st[11, b] = u[iu, 0], u[iu, 1]
+            streams[b] = path_stream(key, path0 + i)
+        for n in range(n_steps):
+            t = t0 + n * h
+            for b in range(nb):
+                i = lo + b
+                x, a, v, o, w1, w2 = st[0, b], st[1, b], st[2, b], st[3, b], st[4, b], st[5, b]
+                uT, uL = st[10, b], st[11, b]
+                s = scale * normal_draw(streams[b], k0 + n) if stoch else 0.0
+                f0 = _wave(table, 2 * n, t, i, jfreq, jamp, phases, noise)
+                f2 = _wave(table, 2 * n + 2, t + h, i, jfreq, jamp, phases, noise)
+                r = _crane_f(x, a, v, o, w1, w2, f0, s, uT, uL, p, w, noise)
+                if scheme == EM:
+                    x, a, v, o = x + h * r[0], a + h * r[1], v + h * r[2], o + h * r[3]
+                    w1, w2 = w1 + h * r[4], w2 + h * r[5]
+                elif scheme == HEUN:
+                    q = _crane_f(x + h * r[0], a + h * r[1], v + h * r[2], o + h * r[3],
+                                 w1 + h * r[4], w2 + h * r[5], f2, s, uT, uL, p, w, noise)
+                    x += hh * (r[0] + q[0])
+                    a += hh * (r[1] + q[1])
+                    v += hh * (r[2] + q[2])
+                    o += hh * (r[3] + q[3])
+                    w1 += hh * (r[4] + q[4])
+                    w2 += hh * (r[5] + q[5])
+                else:
+                    f1 = _wave(table, 2 * n + 1, t + hh, i, jfreq, jamp, phases, noise)
+                    q2 = _crane_f(x + hh * r[0], a + hh * r[1], v + hh * r[2], o + hh * r[3],
+                                  w1 + hh * r[4], w2 + hh * r[5], f1, s, uT, uL, p, w, noise)
+                    q3 = _crane_f(x + hh * q2[0], a + hh * q2[1], v + hh * q2[2],
+                                  o + hh * q2[3], w1 + hh * q2[4], w2 + hh * q2[5], f1, s, uT,
+                                  uL, p, w, noise)
+                    q4 = _crane_f(x + h * q3[0], a + h * q3[1], v + h * q3[2], o + h * q3[3],
+                                  w1 + h * q3[4], w2 + h * q3[5], f2, s, uT, uL, p, w, noise)
+                    x += c6 * (r[0] + 2.0 * (q2[0] + q3[0]) + q4[0])
+                    a += c6 * (r[1] + 2.0 * (q2[1] + q3[1]) + q4[1])
+                    v += c6 * (r[2] + 2.0 * (q2[2] + q3[2]) + q4[2])
+                    o += c6 * (r[3] + 2.0 * (q2[3] + q3[3]) + q4[3])
+                    w1 += c6 * (r[4] + 2.0 * (q2[4] + q3[4]) + q4[4])
+                    w2 += c6 * (r[5] + 2.0 * (q2[5] + q3[5]) + q4[5])
+                st[0, b], st[1, b], st[2, b], st[3, b], st[4, b], st[5, b] = x, a, v, o, w1, w2
+                if track:
+                    st[6, b] = max(st[6, b], abs(x))
+                    st[7, b] = max(st[7, b], abs(a))
+                    st[8, b] = max(st[8, b], abs(v))
+                    st[9, b] = max(st[9, b], abs(o))
+        for b in range(nb):
+            i = lo + b
+            finite = True
+            for j in range(4):
+                z[i, j] = st[j, b]
+                finite = finite and np.isfinite(st[j, b])
+                if track:
+                    maxabs[i, j] = st[6 + j, b]
+            if filt:
+                z[i, 4], z[i, 5] = st[4, b], st[5, b]
+            bad[i] = 0 if finite else 1
