@@ -59,6 +59,9 @@ DEFAULT_STEPS_PER_PERIOD = 64
 _MAX_PHASE_PER_STEP = 1.0
 
 
+_NO_TRACK = {2: np.zeros((0, 2)), 4: np.zeros((0, 4))}
+
+
 class NonFiniteStateError(FloatingPointError):
     """A sample path left the finite numbers; the message gives its index, time and state."""
 
@@ -292,6 +295,37 @@ class Simulator:
             if check_state:
                 last[:] = z
             yield t_start + (step0 + k) * self.dt, z
+
+    def advance(
+        self,
+        z: np.ndarray,
+        *,
+        step0: int,
+        n_steps: int,
+        key: np.uint64,
+        u: np.ndarray,
+        phases: np.ndarray,
+        bad: np.ndarray,
+        max_abs: np.ndarray | None = None,
+        t_start: float = 0.0,
+        path_offset: int = 0,
+    ) -> None:
+        """Low-overhead step for environments: advance ``z`` (N, n_states) in place.
+
+        No validation beyond the finiteness check: ``u`` is a C-contiguous (N or 1, 2)
+        float64 array, ``phases`` comes from :meth:`phases`, ``bad`` an int64 (N,) work
+        array, ``key`` from :func:`offshore_gym.rng.key_from_seed`.  Raises
+        :class:`NonFiniteStateError` naming the first non-finite path, its time and state.
+        """
+        track = _NO_TRACK[self.n_mech] if max_abs is None else max_abs
+        self._advance(z, t_start, step0, n_steps, self.dt, self._p, self._w, self.scheme.code,
+                      key, path_offset, u, self._jfreq, self._jamp, phases, track, bad)
+        if bad.any():
+            i = int(np.argmax(bad))
+            t = t_start + (step0 + n_steps) * self.dt
+            raise NonFiniteStateError(
+                f"path {path_offset + i} is not finite at t={t:.6g} s: state {z[i].tolist()}"
+            )
 
     def run(
         self,
