@@ -23,7 +23,8 @@ with the random part f_r chosen by :attr:`WaveForcing.noise`:
 
     i.e. over one wave period the random impulse epsilon W(T_w) has standard deviation
     sigma F_h T_w: sigma times the impulse of a force of the harmonic amplitude held for
-    one period.
+    one period.  ``noise_intensity`` sets epsilon directly instead (N s^(1/2)), e.g. for
+    pure white noise without a regular wave.
 ``"filtered"``
     white noise of the same epsilon through the band-pass shaping filter
     H(s) = K s / (s^2 + 2 lambda omega_f s + omega_f^2) with K = 2 lambda omega_f, so that
@@ -91,6 +92,10 @@ class WaveForcing:
     sigma : float
         Nondimensional white-noise level (``"white"`` and ``"filtered"``); see
         :attr:`epsilon`.  :data:`SIGMA_PRESETS` holds the paper's two levels.
+    noise_intensity : float or None
+        epsilon itself, N s^(1/2), overriding ``sigma`` when set (non-negative).  It gives
+        white noise of a chosen level without a harmonic wave (A = 0 makes F_h = 0, so no
+        ``sigma`` can), e.g. for the linear-oscillator oracles of ``MODEL.md`` section 6.
     filter_frequency : float or None
         omega_f of the shaping filter, rad/s; None means the wave frequency Omega.
     filter_damping : float
@@ -101,6 +106,8 @@ class WaveForcing:
         JONSWAP peak enhancement factor (1 gives Pierson-Moskowitz); 1 <= gamma <= 10.
     n_harmonics : int
         Number of wave components of the JONSWAP sea.
+    noise_intensity : float or None
+        epsilon itself, N s^(1/2), overriding ``sigma`` (``"white"`` and ``"filtered"``).
     """
 
     wave_amplitude: float = field(default=OPERATING_POINT["wave_amplitude"])
@@ -110,12 +117,14 @@ class WaveForcing:
     p_d: float = field(default=OPERATING_POINT["p_d"])
     noise: str = "white"
     sigma: float = 0.0
+    noise_intensity: float | None = None
     filter_frequency: float | None = None
     filter_damping: float = 0.1
     hs: float = 0.0
     tp: float = 0.0
     gamma: float = 3.3
     n_harmonics: int = 64
+    noise_intensity: float | None = None
 
     def __post_init__(self) -> None:
         if self.noise not in NOISE_CODES:
@@ -131,6 +140,27 @@ class WaveForcing:
                     f"WaveForcing.filter_frequency must be a positive number or None, got {ff!r}"
                 )
             object.__setattr__(self, "filter_frequency", float(ff))
+        ni = self.noise_intensity
+        if ni is not None:
+            if isinstance(ni, bool) or not isinstance(ni, (int, float, np.floating, np.integer)):
+                raise TypeError(
+                    f"WaveForcing.noise_intensity must be a real number or None, got {ni!r}"
+                )
+            if not (math.isfinite(ni) and ni >= 0.0):
+                raise ValueError(
+                    "WaveForcing.noise_intensity must be a finite non-negative number or None, "
+                    f"got {ni!r}"
+                )
+            object.__setattr__(self, "noise_intensity", float(ni))
+        ni = self.noise_intensity
+        if ni is not None:
+            if isinstance(ni, bool) or not isinstance(ni, (int, float)) or not (
+                math.isfinite(ni) and ni >= 0.0
+            ):
+                raise ValueError(
+                    f"WaveForcing.noise_intensity must be a non-negative number or None, got {ni!r}"
+                )
+            object.__setattr__(self, "noise_intensity", float(ni))
         n = self.n_harmonics
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
             raise ValueError(f"WaveForcing.n_harmonics must be a positive integer, got {n!r}")
@@ -170,10 +200,13 @@ class WaveForcing:
     def epsilon(self) -> float:
         """White-noise intensity epsilon = sigma F_h sqrt(T_w), N s^(1/2).
 
-        Zero unless :attr:`noise` is ``"white"`` or ``"filtered"``.
+        Zero unless :attr:`noise` is ``"white"`` or ``"filtered"``; :attr:`noise_intensity`,
+        when set, is epsilon directly.
         """
         if self.noise not in ("white", "filtered"):
             return 0.0
+        if self.noise_intensity is not None:
+            return self.noise_intensity
         return self.sigma * self.force_amplitude * math.sqrt(self.wave_period)
 
     @property
