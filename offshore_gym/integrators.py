@@ -24,7 +24,9 @@ drives the filter state w2 instead.
 
 The harmonic part of the force is the same for every path, so each call tabulates it once
 at the half steps t_0 + j dt/2 and the path loops read the table.  The Gaussian of path i
-at global step n is :func:`offshore_gym.rng.normal_draw` of (key, i, n): results do not
+at global step n is :func:`offshore_gym.rng.normal_draw` of (stream_i, n), where the
+stream key of each path is passed in (normally ``path_stream(key, path index)``, but an
+environment may give each path its own seed's key): results do not
 depend on the number of threads nor on how the paths or the steps are cut into calls.
 """
 
@@ -36,7 +38,7 @@ import numpy as np
 from numba import njit, prange
 
 from .models import CRANE, barge_accel, crane_accel
-from .rng import normal_draw, path_stream
+from .rng import normal_draw
 
 __all__ = ["Scheme", "SCHEMES", "EM", "HEUN", "RK4", "W_SIZE"]
 
@@ -140,11 +142,13 @@ BLOCK = 8
 
 
 @njit(cache=True, parallel=True)
-def advance_barge(z, t_start, k0, n_steps, dt, p, w, scheme, key, path0, u, jfreq, jamp,
+def advance_barge(z, t_start, k0, n_steps, dt, p, w, scheme, streams, u, jfreq, jamp,
                   phases, maxabs, bad):
     """Advance every barge path of ``z`` (N, 2 or 4) in place by ``n_steps`` steps.
 
-    Step n of this call is global step k0 + n at time t_start + (k0 + n) dt.  ``u`` holds
+    Step n of this call is global step k0 + n at time t_start + (k0 + n) dt; path i draws
+    its Gaussians from the counter-based stream ``streams[i]`` (uint64, see
+    :func:`offshore_gym.rng.path_streams`).  ``u`` holds
     the thrust per path in column 0, or one row for all.  ``maxabs`` (N, 2), if it has
     rows, receives the running maximum of |X| and |X'|.  ``bad[i]`` is set to 1 when path
     i is not finite at the end of the call, else 0.
@@ -165,7 +169,6 @@ def advance_barge(z, t_start, k0, n_steps, dt, p, w, scheme, key, path0, u, jfre
         lo = blk * BLOCK
         nb = min(BLOCK, n_paths - lo)
         st = np.empty(7 * BLOCK)  # x, v, w1, w2, |x|max, |v|max, thrust of each path
-        streams = np.empty(BLOCK, dtype=np.uint64)
         for b in range(nb):
             i = lo + b
             st[b], st[BLOCK + b] = z[i, 0], z[i, 1]
@@ -174,7 +177,6 @@ def advance_barge(z, t_start, k0, n_steps, dt, p, w, scheme, key, path0, u, jfre
             st[4 * BLOCK + b] = maxabs[i, 0] if track else 0.0
             st[5 * BLOCK + b] = maxabs[i, 1] if track else 0.0
             st[6 * BLOCK + b] = u[np.int64(i) * u_stride, 0]
-            streams[b] = path_stream(key, path0 + i)
         for n in range(n_steps):
             t = t0 + n * h
             for b in range(nb):
@@ -182,7 +184,7 @@ def advance_barge(z, t_start, k0, n_steps, dt, p, w, scheme, key, path0, u, jfre
                 x, v = st[b], st[BLOCK + b]
                 w1, w2 = st[2 * BLOCK + b], st[3 * BLOCK + b]
                 uT = st[6 * BLOCK + b]
-                s = scale * normal_draw(streams[b], k0 + n) if stoch else 0.0
+                s = scale * normal_draw(streams[i], k0 + n) if stoch else 0.0
                 f0 = _wave(table, 2 * n, t, i, jfreq, jamp, phases, noise)
                 f2 = _wave(table, 2 * n + 2, t + h, i, jfreq, jamp, phases, noise)
                 k1x, k1v, k1a, k1b = _barge_f(x, v, w1, w2, f0, s, uT, p, w, noise)
@@ -224,7 +226,7 @@ def advance_barge(z, t_start, k0, n_steps, dt, p, w, scheme, key, path0, u, jfre
 
 
 @njit(cache=True, parallel=True)
-def advance_crane(z, t_start, k0, n_steps, dt, p, w, scheme, key, path0, u, jfreq, jamp,
+def advance_crane(z, t_start, k0, n_steps, dt, p, w, scheme, streams, u, jfreq, jamp,
                   phases, maxabs, bad):
     """As :func:`advance_barge` for the crane: z (N, 4 or 6), u (N or 1, 2) = (u_T, u_L),
     maxabs (N, 4) of |X|, |alpha|, |X'|, |alpha'|."""
@@ -245,7 +247,6 @@ def advance_crane(z, t_start, k0, n_steps, dt, p, w, scheme, key, path0, u, jfre
         nb = min(BLOCK, n_paths - lo)
         # rows: x, alpha, x', alpha', w1, w2, four running maxima, u_T, u_L
         st = np.zeros((12, BLOCK))
-        streams = np.empty(BLOCK, dtype=np.uint64)
         for b in range(nb):
             i = lo + b
             for j in range(4):
@@ -256,14 +257,13 @@ def advance_crane(z, t_start, k0, n_steps, dt, p, w, scheme, key, path0, u, jfre
                 st[4, b], st[5, b] = z[i, 4], z[i, 5]
             iu = np.int64(i) * u_stride
             st[10, b], st[11, b] = u[iu, 0], u[iu, 1]
-            streams[b] = path_stream(key, path0 + i)
         for n in range(n_steps):
             t = t0 + n * h
             for b in range(nb):
                 i = lo + b
                 x, a, v, o, w1, w2 = st[0, b], st[1, b], st[2, b], st[3, b], st[4, b], st[5, b]
                 uT, uL = st[10, b], st[11, b]
-                s = scale * normal_draw(streams[b], k0 + n) if stoch else 0.0
+                s = scale * normal_draw(streams[i], k0 + n) if stoch else 0.0
                 f0 = _wave(table, 2 * n, t, i, jfreq, jamp, phases, noise)
                 f2 = _wave(table, 2 * n + 2, t + h, i, jfreq, jamp, phases, noise)
                 r = _crane_f(x, a, v, o, w1, w2, f0, s, uT, uL, p, w, noise)

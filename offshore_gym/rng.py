@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, uint64
 
-__all__ = ["key_from_seed", "normal", "normal_draw", "uniform53", "uniforms", "path_stream"]
+__all__ = ["key_from_seed", "normal", "normal_draw", "uniform53", "uniforms", "path_stream", "path_streams"]
 
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
@@ -159,6 +159,19 @@ def key_from_seed(seed: int | np.random.Generator | np.random.SeedSequence | Non
             raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
         return np.uint64(np.random.SeedSequence(seed).generate_state(1, np.uint64)[0])
     raise TypeError(f"seed must be an int, a SeedSequence, a Generator or None, got {seed!r}")
+
+
+@njit(cache=True)
+def _path_streams(key, path0, n, out):
+    for i in range(n):
+        out[i] = path_stream(key, path0 + i)
+
+
+def path_streams(key: int | np.uint64, path0: int, n_paths: int) -> np.ndarray:
+    """Stream keys (uint64, (n_paths,)) of paths ``path0 .. path0 + n_paths - 1``."""
+    out = np.empty(n_paths, dtype=np.uint64)
+    _path_streams(np.uint64(key), path0, n_paths, out)
+    return out
 
 
 @njit(cache=True)

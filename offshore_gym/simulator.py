@@ -43,7 +43,7 @@ from .integrators import (
 )
 from .models import equilibrium, jacobian, n_dof, pack_params
 from .params import BargeParams
-from .rng import DOMAIN_PHASES, key_from_seed, uniforms
+from .rng import DOMAIN_PHASES, key_from_seed, path_streams, uniforms
 
 __all__ = [
     "Simulator",
@@ -272,6 +272,7 @@ class Simulator:
         n = z.shape[0]
         ctrl = self._control(u, n)
         phases = self.phases(key, path_offset, n)
+        streams = path_streams(key, path_offset, n)
         track = np.zeros((0, self.n_mech)) if max_abs is None else max_abs
         if max_abs is not None and max_abs.shape != (n, self.n_mech):
             raise ValueError(f"max_abs must have shape ({n}, {self.n_mech}), got {max_abs.shape}")
@@ -281,8 +282,8 @@ class Simulator:
         yield t_start + step0 * self.dt, z
         while k < n_steps:
             m = min(record_every, n_steps - k)
-            self._advance(z, t_start, step0 + k, m, self.dt, self._p, self._w, self.scheme.code, key,
-                    path_offset, ctrl, self._jfreq, self._jamp, phases, track, bad)
+            self._advance(z, t_start, step0 + k, m, self.dt, self._p, self._w, self.scheme.code,
+                          streams, ctrl, self._jfreq, self._jamp, phases, track, bad)
             k += m
             if np.any(bad):
                 i = int(np.argmax(bad))
@@ -302,7 +303,7 @@ class Simulator:
         *,
         step0: int,
         n_steps: int,
-        key: np.uint64,
+        streams: np.ndarray,
         u: np.ndarray,
         phases: np.ndarray,
         bad: np.ndarray,
@@ -314,12 +315,15 @@ class Simulator:
 
         No validation beyond the finiteness check: ``u`` is a C-contiguous (N or 1, 2)
         float64 array, ``phases`` comes from :meth:`phases`, ``bad`` an int64 (N,) work
-        array, ``key`` from :func:`offshore_gym.rng.key_from_seed`.  Raises
+        array, ``streams`` the (N,) uint64 stream keys of the paths
+        (:func:`offshore_gym.rng.path_streams` of a key from
+        :func:`offshore_gym.rng.key_from_seed`; an environment may concatenate the
+        streams of several keys, one per sub-environment).  Raises
         :class:`NonFiniteStateError` naming the first non-finite path, its time and state.
         """
         track = _NO_TRACK[self.n_mech] if max_abs is None else max_abs
         self._advance(z, t_start, step0, n_steps, self.dt, self._p, self._w, self.scheme.code,
-                      key, path_offset, u, self._jfreq, self._jamp, phases, track, bad)
+                      streams, u, self._jfreq, self._jamp, phases, track, bad)
         if bad.any():
             i = int(np.argmax(bad))
             t = t_start + (step0 + n_steps) * self.dt
