@@ -69,7 +69,8 @@ NOISE_CODES: dict[str, int] = {"none": 0, "white": 1, "filtered": 2, "jonswap": 
 SIGMA_PRESETS: dict[str, float] = {"small": 0.0005, "large": 0.01}
 
 # Band of the JONSWAP discretisation, in multiples of the peak frequency: it holds
-# 99.6 % of the variance for gamma = 3.3 (checked numerically in tests/test_forcing.py).
+# 99.0 % of the variance for gamma = 3.3 and 98.5 % for Pierson-Moskowitz (checked
+# numerically in tests/test_forcing.py).
 _JONSWAP_BAND = (0.5, 3.0)
 
 
@@ -106,8 +107,6 @@ class WaveForcing:
         JONSWAP peak enhancement factor (1 gives Pierson-Moskowitz); 1 <= gamma <= 10.
     n_harmonics : int
         Number of wave components of the JONSWAP sea.
-    noise_intensity : float or None
-        epsilon itself, N s^(1/2), overriding ``sigma`` (``"white"`` and ``"filtered"``).
     """
 
     wave_amplitude: float = field(default=OPERATING_POINT["wave_amplitude"])
@@ -124,7 +123,6 @@ class WaveForcing:
     tp: float = 0.0
     gamma: float = 3.3
     n_harmonics: int = 64
-    noise_intensity: float | None = None
 
     def __post_init__(self) -> None:
         if self.noise not in NOISE_CODES:
@@ -150,15 +148,6 @@ class WaveForcing:
                 raise ValueError(
                     "WaveForcing.noise_intensity must be a finite non-negative number or None, "
                     f"got {ni!r}"
-                )
-            object.__setattr__(self, "noise_intensity", float(ni))
-        ni = self.noise_intensity
-        if ni is not None:
-            if isinstance(ni, bool) or not isinstance(ni, (int, float)) or not (
-                math.isfinite(ni) and ni >= 0.0
-            ):
-                raise ValueError(
-                    f"WaveForcing.noise_intensity must be a non-negative number or None, got {ni!r}"
                 )
             object.__setattr__(self, "noise_intensity", float(ni))
         n = self.n_harmonics
