@@ -6,13 +6,33 @@ Importing the package registers the Gymnasium environments ``OffshoreCrane-v0`` 
 
 from __future__ import annotations
 
+import gymnasium
+
 from .forcing import SIGMA_PRESETS, WaveForcing
 from .params import OPERATING_POINT, BargeParams, CraneParams
 from .simulator import NonFiniteStateError, SimulationResult, Simulator
 
 __version__ = "0.1.0"
 
+# Episodes of 800 control intervals: 400 s = 50 wave periods at the default 0.5 s interval
+# (T_w / 16), long enough for the slow surge mode (natural period ~26 s) to respond about
+# 15 times.  The time limit belongs to register() (step() never truncates itself).
+EPISODE_STEPS = 800
+gymnasium.register(
+    id="OffshoreCrane-v0",
+    entry_point="offshore_gym.envs.crane:OffshoreCraneEnv",
+    vector_entry_point="offshore_gym.envs.vector:OffshoreCraneVectorEnv",
+    max_episode_steps=EPISODE_STEPS,
+)
+gymnasium.register(
+    id="OffshoreBarge-v0",
+    entry_point="offshore_gym.envs.barge:OffshoreBargeEnv",
+    vector_entry_point="offshore_gym.envs.vector:OffshoreBargeVectorEnv",
+    max_episode_steps=EPISODE_STEPS,
+)
+
 __all__ = [
+    "EPISODE_STEPS",
     "OPERATING_POINT",
     "SIGMA_PRESETS",
     "BargeParams",

@@ -1,0 +1,551 @@
+"""What the single and the vector environments share: the task, the batch and two kernels.
+
+* :class:`Task` validates the constructor arguments once and holds everything derived from
+  them: the :class:`~offshore_gym.Simulator`, the spaces, the cost matrices ``Q`` and
+  ``R``, the equilibrium, the actuator matrix ``B_force`` and the limits.
+* :class:`Batch` holds the live state of N sub-environments as arrays and advances them
+  with one :meth:`Simulator.advance` call per control interval.  The single environment
+  is a batch of one, so the single and the vector environments run the same code and
+  agree bit for bit.
+* ``_forces`` and ``_evaluate`` are the two small numba kernels around the integrator:
+  action -> forces, and state -> observation, reward and the limit flags.
+
+The sea clock.  Every path of one simulator call shares the time t = k dt (the harmonic
+wave force is tabulated once per call), so a batch keeps one global substep counter ``k``
+and the sub-environments of a vector env share it.  A reset with a seed restarts the clock
+at t = 0; a reset without a seed keeps the sea running and starts the new episode one
+control interval after the previous one ended -- exactly what happens to a sub-environment
+of the vector env, whose reset (NEXT_STEP autoreset) takes one vector step while the sea
+goes on.  Episodes therefore start at varied wave phases.
+
+Randomness.  At each reset a sub-environment draws, from its own ``np_random`` and in this
+order, the start-state perturbation (unless ``options["state"]`` is given) and the key of
+its noise stream (:func:`offshore_gym.rng.key_from_seed`); its white-noise draws are path 0
+of that key at the global substep index.  Sub-environment i of a vector env seeded with s
+is therefore the single env seeded with s + i, draw for draw.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium as gym
+import numba
+import numpy as np
+from gymnasium import spaces
+from numba import njit
+
+from ..forcing import SIGMA_PRESETS, WaveForcing
+from ..integrators import BLOCK
+from ..models import equilibrium
+from ..params import BargeParams, CraneParams
+from ..rng import key_from_seed, path_streams
+from ..simulator import Simulator
+
+# The raw thread-mask calls behind numba.{get,set}_num_threads (about 1 us cheaper each);
+# numba binds them when it launches its thread pool, so they are looked up after that.
+_THREAD_CALLS: list[Any] = []
+
+
+def _thread_calls() -> tuple[Any, Any]:
+    if not _THREAD_CALLS:
+        numba.get_num_threads()  # launches the pool
+        from numba.np.ufunc import parallel
+
+        _THREAD_CALLS.extend([getattr(parallel, "_get_num_threads", numba.get_num_threads),
+                              getattr(parallel, "_set_num_threads", numba.set_num_threads)])
+    return _THREAD_CALLS[0], _THREAD_CALLS[1]
+
+__all__ = ["Task", "Batch", "OffshoreEnv", "ACTUATORS"]
+
+#: Actuators and the column of (u_T, u_L) each drives.
+ACTUATORS: dict[str, int] = {"thruster": 0, "tagline": 1}
+
+#: Standard deviation of the start-state perturbation, as a fraction of the reference
+#: scales (x_crit, alpha_crit, and the velocities of those amplitudes at the natural
+#: frequencies).
+INIT_FRACTION = 0.1
+#: Weight of the velocity errors in the default Q (relative to the positions).
+VELOCITY_WEIGHT = 0.1
+#: Default R: weight of the normalized action (a = +-1 costs as much as 0.1 x_crit^2 ...).
+ACTION_WEIGHT = 0.1
+# flags columns of the _evaluate kernel
+F_EXCEED_X, F_EXCEED_A, F_FAIL = 0, 1, 2
+
+
+def _positive(name: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise TypeError(f"{name} must be a real number, got {value!r}")
+    if not (math.isfinite(value) and value > 0):
+        raise ValueError(f"{name} must be a positive finite number, got {value!r}")
+    return float(value)
+
+
+def _matrix(name: str, value: Any, n: int, definite: bool) -> np.ndarray:
+    m = np.array(value, dtype=np.float64)
+    if m.shape != (n, n):
+        raise ValueError(f"{name} must have shape ({n}, {n}), got {m.shape}")
+    if not np.all(np.isfinite(m)):
+        raise ValueError(f"{name} must be finite, got {m.tolist()}")
+    if not np.allclose(m, m.T, rtol=1e-12, atol=0.0):
+        raise ValueError(f"{name} must be symmetric, got {m.tolist()}")
+    low = float(np.min(np.linalg.eigvalsh(m)))
+    scale = float(np.max(np.abs(m)))
+    if (definite and low <= 0) or low < -1e-12 * scale:
+        kind = "positive definite" if definite else "positive semidefinite"
+        raise ValueError(f"{name} must be {kind}, got {m.tolist()} (smallest eigenvalue {low:g})")
+    m.setflags(write=False)
+    return m
+
+
+class Task:
+    """Validated configuration of an offshore environment (see the environment cards).
+
+    ``crane`` selects Model B (:class:`CraneParams`, state [X, alpha, X', alpha']) or
+    Model A (:class:`BargeParams`, state [X, X']).  Raises ValueError / TypeError naming
+    the offending argument.
+    """
+
+    def __init__(
+        self,
+        crane: bool,
+        *,
+        params: BargeParams | None,
+        forcing: WaveForcing | None,
+        sigma: float | None,
+        actuators: Sequence[str],
+        control_interval: float | None,
+        substeps: int,
+        scheme: str | None,
+        max_thrust: float,
+        max_tagline: float,
+        x_crit: float,
+        alpha_crit: float,
+        x_fail: float,
+        alpha_fail: float,
+        Q: np.ndarray | None,
+        R: np.ndarray | None,
+    ) -> None:
+        self.crane = crane
+        kind = CraneParams if crane else BargeParams
+        if params is None:
+            params = kind()
+        if not isinstance(params, kind) or (not crane and isinstance(params, CraneParams)):
+            hint = "" if crane else " (use CraneParams.barge() for the hull alone)"
+            raise TypeError(f"params must be a {kind.__name__}, got {type(params).__name__}{hint}")
+        self.params = params
+        if forcing is None:
+            sigma = SIGMA_PRESETS["small"] if sigma is None else sigma
+            if isinstance(sigma, bool) or not isinstance(sigma, (int, float, np.floating)):
+                raise TypeError(f"sigma must be a real number, got {sigma!r}")
+            if not (math.isfinite(sigma) and sigma >= 0):
+                raise ValueError(f"sigma must be a non-negative finite number, got {sigma!r}")
+            forcing = WaveForcing(noise="white", sigma=float(sigma))
+        elif not isinstance(forcing, WaveForcing):
+            raise TypeError(f"forcing must be a WaveForcing or None, got {type(forcing).__name__}")
+        elif sigma is not None:
+            raise ValueError(f"pass either forcing or sigma, not both (got sigma={sigma!r})")
+        self.forcing = forcing
+
+        if isinstance(actuators, str) or not isinstance(actuators, Sequence):
+            raise TypeError(f"actuators must be a tuple of names, got {actuators!r}")
+        allowed = ACTUATORS if crane else {"thruster": 0}
+        actuators = tuple(actuators)
+        if not actuators or len(set(actuators)) != len(actuators) or any(
+            a not in allowed for a in actuators
+        ):
+            raise ValueError(
+                f"actuators must be distinct names from {sorted(allowed)}, got {actuators!r}"
+            )
+        self.actuators = actuators
+        self.max_thrust = _positive("max_thrust", max_thrust)
+        self.max_tagline = _positive("max_tagline", max_tagline)
+        self.n_act = len(actuators)
+        b = np.zeros((2, self.n_act))
+        for j, a in enumerate(actuators):
+            b[ACTUATORS[a], j] = self.max_thrust if a == "thruster" else self.max_tagline
+        b.setflags(write=False)
+        self.B_force = b
+
+        if control_interval is None:
+            control_interval = forcing.wave_period / 16.0
+        self.control_interval = _positive("control_interval", control_interval)
+        if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or (
+            substeps < 1
+        ):
+            raise ValueError(f"substeps must be a positive integer, got {substeps!r}")
+        self.substeps = int(substeps)
+        # the Simulator checks the step against the stiffest mode and names scheme / dt
+        self.sim = Simulator(params, forcing, dt=self.control_interval / self.substeps,
+                             scheme=scheme)
+        self.scheme = self.sim.scheme.name
+        self.dt = self.sim.dt
+
+        self.x_crit = _positive("x_crit", x_crit)
+        self.alpha_crit = _positive("alpha_crit", alpha_crit)
+        self.x_fail = _positive("x_fail", x_fail)
+        self.alpha_fail = _positive("alpha_fail", alpha_fail)
+        if self.x_fail <= self.x_crit:
+            raise ValueError(f"x_fail must exceed x_crit={self.x_crit!r}, got {x_fail!r}")
+        if self.alpha_fail <= self.alpha_crit:
+            raise ValueError(
+                f"alpha_fail must exceed alpha_crit={self.alpha_crit!r}, got {alpha_fail!r}"
+            )
+        # limits vector of the kernel: x_crit, alpha_crit, x_fail, alpha_fail (barge: no alpha)
+        inf = math.inf
+        self.limits = np.array([self.x_crit, self.alpha_crit if crane else inf, self.x_fail,
+                                self.alpha_fail if crane else inf])
+
+        self.n_mech = self.sim.n_mech
+        mean = forcing.mean_force + forcing.jonswap_components(params)[2]
+        self.z_eq = equilibrium(params, mean)
+        self.x_eq = float(self.z_eq[0])
+        self.omega = forcing.omega
+        # reference scales of [X - X_eq, (alpha,) X', (alpha')]: the crit amplitudes and the
+        # velocities of those amplitudes at the natural frequencies
+        w_s = params.natural_frequency
+        if crane:
+            w_p = math.sqrt(params.gravity / params.rope_length)
+            scale = np.array([self.x_crit, self.alpha_crit, self.x_crit * w_s,
+                              self.alpha_crit * w_p])
+            weight = np.array([1.0, 1.0, VELOCITY_WEIGHT, VELOCITY_WEIGHT])
+        else:
+            scale = np.array([self.x_crit, self.x_crit * w_s])
+            weight = np.array([1.0, VELOCITY_WEIGHT])
+        self.reference_scale = scale
+        self.init_std = INIT_FRACTION * scale
+        self.Q = _matrix("Q", np.diag(weight / scale**2) if Q is None else Q, self.n_mech, False)
+        self.R = _matrix("R", ACTION_WEIGHT * np.eye(self.n_act) if R is None else R,
+                         self.n_act, True)
+
+        # observation: [X - X_eq, X', (alpha, alpha',) cos phi, sin phi]; obs_index maps the
+        # first entries to state components
+        self.obs_index = np.array([0, 2, 1, 3] if crane else [0, 1], dtype=np.int64)
+        w_ref = max(self.omega, w_s, math.sqrt(params.gravity / params.rope_length) if crane
+                    else 0.0)
+        if crane:
+            high = [2 * self.x_fail, 4 * self.x_fail * w_ref, 2 * self.alpha_fail,
+                    4 * self.alpha_fail * w_ref, 1.0, 1.0]
+        else:
+            high = [2 * self.x_fail, 4 * self.x_fail * w_ref, 1.0, 1.0]
+        self.obs_high = np.array(high, dtype=np.float32)
+        self.observation_space = spaces.Box(-self.obs_high, self.obs_high, dtype=np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(self.n_act,), dtype=np.float32)
+        self.n_obs = len(high)
+
+    def start_state(self, rng: np.random.Generator, options: dict[str, Any] | None) -> np.ndarray:
+        """The mechanical start state: ``options["state"]`` or z_eq + N(0, diag(init_std^2))."""
+        if options is not None and not isinstance(options, dict):
+            raise TypeError(f"options must be a dict or None, got {options!r}")
+        if options and set(options) - {"state"}:
+            raise ValueError(f'reset options understood: "state"; got {sorted(options)}')
+        if options and "state" in options and options["state"] is not None:
+            z0 = check_state(options["state"], self.n_mech)
+        else:
+            z0 = self.z_eq + self.init_std * rng.standard_normal(self.n_mech)
+        return z0
+
+    def time(self, k: int) -> float:
+        """Sea time of global substep k, s."""
+        return k * self.dt
+
+
+def check_state(value: Any, n: int, name: str = 'options["state"]') -> np.ndarray:
+    """A finite float64 state of shape (n,), or ValueError naming the option."""
+    try:
+        z = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"{name} must be a real array of shape ({n},), got {value!r}") from err
+    if z.shape != (n,):
+        raise ValueError(f"{name} must have shape ({n},), got shape {z.shape}: {value!r}")
+    if not np.all(np.isfinite(z)):
+        raise ValueError(f"{name} must be finite, got {z.tolist()}")
+    return z
+
+
+@njit(cache=True)
+def _forces(actions, bforce, act, u):
+    """Clip ``actions`` (N, n_act) to [-1, 1] into ``act`` and map them to forces ``u``
+    (N, 2) = act @ bforce.T.  Returns the first row holding a non-finite value, or -1."""
+    n, m = actions.shape
+    for i in range(n):
+        for j in range(m):
+            a = actions[i, j]
+            if not np.isfinite(a):
+                return i
+            act[i, j] = min(1.0, max(-1.0, a))
+        for r in range(2):
+            acc = 0.0
+            for j in range(m):
+                acc += bforce[r, j] * act[i, j]
+            u[i, r] = acc
+    return -1
+
+
+@njit(cache=True)
+def _evaluate(z, act, zeq, q, r, limits, phase, obs_index, obs_high, obs, reward, flags):
+    """Observation, reward -(e'Qe + a'Ra) and limit flags of every path (see Task)."""
+    nm = q.shape[0]
+    na = r.shape[0]
+    c, s = np.cos(phase), np.sin(phase)
+    e = np.empty(nm)
+    for i in range(z.shape[0]):
+        for j in range(nm):
+            e[j] = z[i, j] - zeq[j]
+        cost = 0.0
+        for j in range(nm):
+            for k in range(nm):
+                cost += e[j] * q[j, k] * e[k]
+        for j in range(na):
+            for k in range(na):
+                cost += act[i, j] * r[j, k] * act[i, k]
+        reward[i] = -cost
+        for j in range(nm):
+            hi = obs_high[j]
+            obs[i, j] = min(hi, max(-hi, e[obs_index[j]]))
+        obs[i, nm] = c
+        obs[i, nm + 1] = s
+        dx = abs(e[0])
+        da = abs(e[1]) if nm == 4 else 0.0
+        flags[i, 0] = dx > limits[0]
+        flags[i, 1] = da > limits[1]
+        flags[i, 2] = dx >= limits[2] or da >= limits[3]
+
+
+class Batch:
+    """The live arrays of ``n`` sub-environments of one :class:`Task` and their clock."""
+
+    def __init__(self, task: Task, n: int) -> None:
+        self.task = task
+        self.n = n
+        sim = task.sim
+        self.z = np.zeros((n, sim.n_states))
+        self.streams = np.zeros(n, dtype=np.uint64)
+        jonswap = task.forcing.noise == "jonswap"
+        self.phases = np.zeros((n, task.forcing.n_harmonics)) if jonswap else sim.phases(0, 0, 1)
+        self.u = np.zeros((n, 2))
+        self.act = np.zeros((n, task.n_act))
+        self.obs = np.zeros((n, task.n_obs), dtype=np.float32)
+        self.reward = np.zeros(n)
+        self.flags = np.zeros((n, 3), dtype=np.bool_)
+        self.bad = np.zeros(n, dtype=np.int64)
+        self.k = 0  # the global substep counter (sea clock)
+        self.started = False
+        # A batch of one kernel block has nothing to run in parallel: it is advanced on the
+        # calling thread alone, which saves the thread-pool hand-off (and avoids its large
+        # cost on an oversubscribed machine).  Results do not depend on the thread count.
+        self._serial = n <= BLOCK
+
+    def restart_clock(self, seeded: bool) -> None:
+        """Clock rule of a full reset: t = 0 after a seed (or the first reset), else one
+        control interval later."""
+        if seeded or not self.started:
+            self.k = 0
+        else:
+            self.k += self.task.substeps
+        self.started = True
+
+    def reset_path(self, i: int, rng: np.random.Generator, options: dict[str, Any] | None) -> None:
+        """Draw path ``i``'s start state and noise key from ``rng`` (in that order)."""
+        task = self.task
+        z0 = task.start_state(rng, options)
+        key = key_from_seed(rng)
+        self.z[i] = 0.0
+        self.z[i, : task.n_mech] = z0
+        self.streams[i] = path_streams(key, 0, 1)[0]
+        if task.forcing.noise == "jonswap":
+            self.phases[i] = task.sim.phases(key, 0, 1)[0]
+        self.u[i] = 0.0
+        self.act[i] = 0.0
+
+    def set_actions(self, actions: np.ndarray) -> None:
+        """Validate, clip and convert actions (N, n_act) float64 to the forces ``u``."""
+        bad = _forces(actions, self.task.B_force, self.act, self.u)
+        if bad >= 0:
+            value = actions[bad] if self.n > 1 else actions[0]
+            where = f" (sub-environment {bad})" if self.n > 1 else ""
+            raise ValueError(f"action must be finite, got {value.tolist()}{where}")
+
+    def advance(self) -> None:
+        """One control interval for every path (one kernel call)."""
+        task = self.task
+        if self._serial:
+            get_threads, set_threads = _thread_calls()
+            threads = get_threads()
+            set_threads(1)
+            try:
+                task.sim.advance(self.z, step0=self.k, n_steps=task.substeps,
+                                 streams=self.streams, u=self.u, phases=self.phases, bad=self.bad)
+            finally:
+                set_threads(threads)
+        else:
+            task.sim.advance(self.z, step0=self.k, n_steps=task.substeps, streams=self.streams,
+                             u=self.u, phases=self.phases, bad=self.bad)
+        self.k += task.substeps
+
+    def evaluate(self) -> None:
+        """Fill obs, reward and flags from the current state, actions and clock."""
+        t = self.task
+        _evaluate(self.z, self.act, t.z_eq, t.Q, t.R, t.limits, t.omega * (self.k * t.dt),
+                  t.obs_index, t.obs_high, self.obs, self.reward, self.flags)
+
+    @property
+    def time(self) -> float:
+        return self.k * self.task.dt
+
+    @property
+    def wave_phase(self) -> float:
+        """Omega t mod 2 pi, rad."""
+        return math.fmod(self.task.omega * self.time, 2.0 * math.pi)
+
+
+def coerce_actions(action: Any, shape: tuple[int, ...]) -> np.ndarray:
+    """``action`` as a float64 array of exactly ``shape``, or ValueError naming it."""
+    try:
+        a = np.asarray(action, dtype=np.float64)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"action must be a real array of shape {shape}, got {action!r}") from err
+    if a.shape != shape:
+        raise ValueError(f"action must have shape {shape}, got shape {a.shape}: {action!r}")
+    return a
+
+
+class OffshoreEnv(gym.Env):
+    """Common body of :class:`OffshoreCraneEnv` and :class:`OffshoreBargeEnv` (a batch of 1).
+
+    The environment cards are the docstrings of the two subclasses.
+    """
+
+    metadata: dict[str, Any] = {"render_modes": ["human", "rgb_array"], "render_fps": 2}
+    _crane: bool = True
+
+    def __init__(self, render_mode: str | None = None, **task_kwargs: Any) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode must be None or one of {self.metadata['render_modes']}, "
+                f"got {render_mode!r}"
+            )
+        self.render_mode = render_mode
+        self._task = Task(self._crane, **task_kwargs)
+        self._task_kwargs = task_kwargs
+        self._batch = Batch(self._task, 1)
+        self._shape = (self._task.n_act,)
+        self.observation_space = self._task.observation_space
+        self.action_space = self._task.action_space
+        # real time: one frame per control interval
+        self.metadata = {**self.metadata, "render_fps": 1.0 / self._task.control_interval}
+        self._renderer: Any = None
+
+    # --- what controllers and analyses read -----------------------------------------------
+    @property
+    def task(self) -> Task:
+        """The validated configuration (simulator, spaces, limits)."""
+        return self._task
+
+    @property
+    def Q(self) -> np.ndarray:  # noqa: N802 (the textbook name)
+        """State weight (n_mech, n_mech) of the reward, on e = z - z_eq in SI units."""
+        return self._task.Q
+
+    @property
+    def R(self) -> np.ndarray:  # noqa: N802
+        """Action weight (n_act, n_act) of the reward, on the normalized action."""
+        return self._task.R
+
+    @property
+    def B_force(self) -> np.ndarray:  # noqa: N802
+        """(2, n_act): (u_T, u_L) in N = B_force @ action."""
+        return self._task.B_force
+
+    @property
+    def x_eq(self) -> float:
+        """Equilibrium surge X_eq under the mean drift force, m."""
+        return self._task.x_eq
+
+    @property
+    def z_eq(self) -> np.ndarray:
+        """Equilibrium mechanical state, SI."""
+        return self._task.z_eq
+
+    @property
+    def params(self) -> BargeParams:
+        return self._task.params
+
+    @property
+    def forcing(self) -> WaveForcing:
+        return self._task.forcing
+
+    @property
+    def simulator(self) -> Simulator:
+        return self._task.sim
+
+    @property
+    def state(self) -> np.ndarray:
+        """Current mechanical state (copy), SI."""
+        return self._batch.z[0, : self._task.n_mech].copy()
+
+    # --- the Gymnasium API ----------------------------------------------------------------
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        b = self._batch
+        b.reset_path(0, self.np_random, options)  # validates options before the clock moves
+        b.restart_clock(seed is not None)
+        b.evaluate()
+        if self.render_mode == "human":
+            self.render()
+        return b.obs[0].copy(), self._info()
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        b = self._batch
+        if not b.started:
+            raise RuntimeError("call reset() before step()")
+        b.set_actions(coerce_actions(action, self._shape).reshape(1, -1))
+        b.advance()
+        b.evaluate()
+        if self.render_mode == "human":
+            self.render()
+        fx, fa, fail = b.flags[0].tolist()
+        return b.obs[0].copy(), b.reward.item(), fail, False, self._info(fx, fa)
+
+    def _info(self, fx: bool | None = None, fa: bool | None = None) -> dict[str, Any]:
+        b = self._batch
+        if fx is None:
+            fx, fa, _ = b.flags[0].tolist()
+        t = b.k * self._task.dt
+        return {
+            "cost": 1.0 if (fx or fa) else 0.0,
+            "exceed_x": fx,
+            "exceed_alpha": fa,
+            "wave_phase": math.fmod(self._task.omega * t, 2.0 * math.pi),
+            "time": t,
+            "state": b.z[0, : self._task.n_mech].copy(),
+            "forces": b.u[0].copy(),
+        }
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode="
+                            "'rgb_array' or 'human' to the constructor")
+            return None
+        from .rendering import Renderer
+
+        if self._renderer is None:
+            self._renderer = Renderer(self._task, human=self.render_mode == "human")
+        b = self._batch
+        frame = self._renderer.draw(b.z[0, : self._task.n_mech], b.time, b.u[0])
+        return None if self.render_mode == "human" else frame
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    # --- copying: the renderer holds a matplotlib figure ---------------------------------------
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["_renderer"] = None
+        return state

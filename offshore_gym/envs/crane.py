@@ -1,0 +1,163 @@
+"""The floating crane environment ``OffshoreCrane-v0`` (Model B)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from ..forcing import WaveForcing
+from ..params import CraneParams
+from ._base import OffshoreEnv
+
+__all__ = ["OffshoreCraneEnv"]
+
+
+class OffshoreCraneEnv(OffshoreEnv):
+    """Keep a load hanging from a floating crane steady in random waves (Model B).
+
+    ## Description
+
+    A box barge (80 m x 30 m x 5 m draft) moored by catenary chains moves in surge X; a
+    load of 5 % of its mass hangs on a 20 m rope from a point fixed on the barge and
+    swings by the angle alpha.  A regular 8 s wave with random (white-noise) perturbations
+    pushes the barge; the mean wave drift shifts its equilibrium to X_eq.  The agent
+    commands a thruster on the barge and/or a horizontal tagline on the load to keep the
+    sway alpha and the surge excursion X - X_eq small.  The equations of motion are
+    ``offshore_gym.models`` (``MODEL.md`` section 2), integrated by the core
+    :class:`~offshore_gym.Simulator` with ``substeps`` steps of the stochastic Heun scheme
+    per control interval; the forces are held constant over the interval.
+
+    ## Action Space
+
+    ``Box(-1, 1, (n_act,), float32)``, one entry per name in ``actuators`` (default both,
+    in this order).  Values outside [-1, 1] are clipped.  Force = action x max force
+    (``B_force`` maps the action to (u_T, u_L)).
+
+    | Num | Action                               | Min | Max | Force at +-1 (default) |
+    |-----|--------------------------------------|-----|-----|------------------------|
+    | 0   | thruster: surge force u_T on barge   | -1  | 1   | max_thrust = 1.0e6 N   |
+    | 1   | tagline: horizontal force u_L on load| -1  | 1   | max_tagline = 5.0e5 N  |
+
+    ## Observation Space
+
+    ``Box(-high, high, (6,), float32)``; entries are clipped to the bounds (the true
+    state is ``info["state"]``).  phi = Omega t mod 2 pi is the phase of the regular wave.
+
+    | Num | Observation          | Min                   | Max                  | Unit  |
+    |-----|----------------------|-----------------------|----------------------|-------|
+    | 0   | X - X_eq             | -2 x_fail (-24)       | 2 x_fail (24)        | m     |
+    | 1   | X'                   | -4 x_fail w (-37.7)   | 4 x_fail w (37.7)    | m/s   |
+    | 2   | alpha                | -2 alpha_fail (-1.2)  | 2 alpha_fail (1.2)   | rad   |
+    | 3   | alpha'               | -4 alpha_fail w (-1.9)| 4 alpha_fail w (1.9) | rad/s |
+    | 4   | cos(phi)             | -1                    | 1                    |       |
+    | 5   | sin(phi)             | -1                    | 1                    |       |
+
+    w = max(Omega, surge and pendulum natural frequencies) (0.785 rad/s by default).
+
+    ## Rewards
+
+    r = -(e^T Q e + a^T R a) for the state reached at the end of the step, with
+    e = [X - X_eq, alpha, X', alpha'] in SI units and a the clipped action.  Default
+    Q = diag(1/x_crit^2, 1/alpha_crit^2, 0.1/(x_crit w_s)^2, 0.1/(alpha_crit w_p)^2)
+    (w_s surge natural frequency, w_p = sqrt(g/l)): an excursion of x_crit or alpha_crit
+    costs 1 per step; R = 0.1 I.  Both are attributes (``env.Q``, ``env.R``) and
+    arguments, so an LQR design uses the same objective.  Safety cost (safety-gymnasium
+    convention): ``info["cost"]`` = 1.0 on steps with |alpha| > alpha_crit or
+    |X - X_eq| > x_crit, else 0.0.
+
+    ## Starting State
+
+    z_eq + N(0, diag(s^2)) drawn from ``self.np_random``, z_eq = [X_eq, 0, 0, 0],
+    s = 0.1 x [x_crit, alpha_crit, x_crit w_s, alpha_crit w_p] = [0.5 m, 0.01 rad,
+    0.12 m/s, 0.007 rad/s].  ``reset(options={"state": z})`` starts from z = [X, alpha,
+    X', alpha'] exactly (shape (4,), finite; else ValueError).  The sea clock: a reset
+    with a seed starts at t = 0; a reset without a seed lets the sea run on, starting one
+    control interval after the previous episode (so the wave phase varies between
+    episodes).  The noise of the episode is a counter-based stream keyed by a draw from
+    ``self.np_random``.
+
+    ## Episode End
+
+    Terminated when |X - X_eq| >= x_fail or |alpha| >= alpha_fail.  Truncated by the time
+    limit of the registration: 800 steps (400 s, 50 wave periods); ``step`` itself always
+    returns truncated = False.
+
+    ## Arguments
+
+    | Parameter | Type | Default | Description |
+    | --- | --- | --- | --- |
+    | params | CraneParams or None | operating point | model parameters (SI) |
+    | forcing | WaveForcing or None | white-noise wave | wave forcing (any noise model) |
+    | sigma | float or None | 0.0005 ("small") | noise level if forcing is None |
+    | actuators | tuple of str | (thruster, tagline) | which actuators the action drives |
+    | control_interval | float or None | T_w / 16 = 0.5 s | time per step, s |
+    | substeps | int | 8 | integrator steps per control interval |
+    | scheme | str or None | heun (rk4 if no noise) | integration scheme |
+    | max_thrust | float | 1.0e6 | thruster force at action 1, N |
+    | max_tagline | float | 5.0e5 | tagline force at action 1, N |
+    | x_crit, alpha_crit | float | 5.0, 0.1 | safety limits of info["cost"], m, rad |
+    | x_fail, alpha_fail | float | 12.0, 0.6 | termination limits, m, rad |
+    | Q, R | array or None | see Rewards | cost weights |
+    | render_mode | str or None | None | "rgb_array" or "human" |
+
+    Invalid values raise ValueError/TypeError naming the argument; unknown keywords raise
+    TypeError.  Attributes for controllers: ``Q``, ``R``, ``B_force``, ``x_eq``,
+    ``z_eq``, ``params``, ``forcing``, ``simulator``, ``task`` (dt, limits, scales).
+
+    ## Info
+
+    "cost", "exceed_x", "exceed_alpha" (bool), "wave_phase" (phi, rad), "time" (sea time,
+    s), "state" ([X, alpha, X', alpha'], float64, SI), "forces" ((u_T, u_L), N).
+
+    ## Vectorized environment
+
+    ``gymnasium.make_vec("OffshoreCrane-v0", num_envs=N)`` returns
+    :class:`~offshore_gym.envs.OffshoreCraneVectorEnv`: all N sub-envs advance in one
+    numba call; NEXT_STEP autoreset; sub-env i seeded s + i reproduces this env seeded
+    s + i exactly.  :class:`~offshore_gym.envs.SB3VecEnvAdapter` presents it to
+    stable-baselines3.
+
+    ## Version History
+
+    * v0: initial version.
+
+    ## Example
+
+    >>> import gymnasium as gym, numpy as np, offshore_gym
+    >>> env = gym.make("OffshoreCrane-v0")
+    >>> obs, info = env.reset(seed=42)
+    >>> obs.shape, info["time"]
+    ((6,), 0.0)
+    >>> obs, reward, terminated, truncated, info = env.step(np.zeros(2, np.float32))
+    >>> info["time"]
+    0.5
+    """
+
+    _crane = True
+
+    def __init__(
+        self,
+        params: CraneParams | None = None,
+        forcing: WaveForcing | None = None,
+        sigma: float | None = None,
+        actuators: Sequence[str] = ("thruster", "tagline"),
+        control_interval: float | None = None,
+        substeps: int = 8,
+        scheme: str | None = None,
+        max_thrust: float = 1.0e6,
+        max_tagline: float = 5.0e5,
+        x_crit: float = 5.0,
+        alpha_crit: float = 0.1,
+        x_fail: float = 12.0,
+        alpha_fail: float = 0.6,
+        Q: np.ndarray | None = None,  # noqa: N803
+        R: np.ndarray | None = None,  # noqa: N803
+        render_mode: str | None = None,
+    ) -> None:
+        super().__init__(
+            render_mode=render_mode, params=params, forcing=forcing, sigma=sigma,
+            actuators=actuators, control_interval=control_interval, substeps=substeps,
+            scheme=scheme, max_thrust=max_thrust, max_tagline=max_tagline, x_crit=x_crit,
+            alpha_crit=alpha_crit, x_fail=x_fail, alpha_fail=alpha_fail, Q=Q, R=R,
+        )

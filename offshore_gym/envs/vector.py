@@ -1,0 +1,336 @@
+"""Natively vectorized versions of both environments: N sub-envs in one kernel call per step.
+
+``gymnasium.make_vec("OffshoreCrane-v0", num_envs=N)`` returns :class:`OffshoreCraneVectorEnv`
+(and likewise for the barge).  The state of all sub-environments lives in one (N, n)
+array of a :class:`~offshore_gym.envs._base.Batch`; a step is one
+:meth:`Simulator.advance` over the N paths with per-path forces and per-path noise
+streams, followed by one kernel that computes every observation, reward and limit flag.
+
+Seeding and equivalence: sub-environment i owns its own ``np.random.Generator`` (seeded
+``seed + i`` for an int seed, ``seed[i]`` for a list, fresh entropy for None), draws its
+start state and its noise key from it exactly as the single env does, and so reproduces
+the single env seeded with the same number step by step -- including the episodes after
+an autoreset, because the sea clock is shared the same way (see ``_base``).
+
+Autoreset is NEXT_STEP (``metadata["autoreset_mode"]``): the step after a sub-environment
+terminates or is truncated returns its reset observation, reward 0 and
+terminated = truncated = False, and ignores its action.  ``max_episode_steps`` (filled in
+by ``make_vec`` from the registration) truncates each sub-environment's episodes.
+
+Info: a dict of arrays over the sub-environments with the keys of the single env
+("cost", "exceed_x", "exceed_alpha", "wave_phase", "time", "state" (N, n_mech), "forces"
+(N, 2)) and the boolean masks "_<key>" (all True) of the Gymnasium vector convention.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from ..forcing import WaveForcing
+from ..params import BargeParams, CraneParams
+from ._base import F_EXCEED_A, F_EXCEED_X, F_FAIL, Batch, Task, check_state, coerce_actions
+
+__all__ = ["OffshoreCraneVectorEnv", "OffshoreBargeVectorEnv"]
+
+_INFO_KEYS = ("cost", "exceed_x", "exceed_alpha", "wave_phase", "time", "state", "forces")
+
+
+class _OffshoreVectorEnv(VectorEnv):
+    metadata: dict[str, Any] = {
+        "render_modes": ["rgb_array"],
+        "render_fps": 2,
+        "autoreset_mode": AutoresetMode.NEXT_STEP,
+    }
+    _crane = True
+
+    def __init__(self, num_envs: int, max_episode_steps: int | None, render_mode: str | None,
+                 **task_kwargs: Any) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or (
+            num_envs < 1
+        ):
+            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        if max_episode_steps is not None and (
+            isinstance(max_episode_steps, bool)
+            or not isinstance(max_episode_steps, (int, np.integer))
+            or max_episode_steps < 1
+        ):
+            raise ValueError(
+                f"max_episode_steps must be a positive integer or None, got {max_episode_steps!r}"
+            )
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode must be None or one of {self.metadata['render_modes']}, "
+                f"got {render_mode!r}"
+            )
+        self.num_envs = int(num_envs)
+        self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
+        self.render_mode = render_mode
+        self._task = Task(self._crane, **task_kwargs)
+        self._batch = Batch(self._task, self.num_envs)
+        n = self.num_envs
+        self.single_observation_space = self._task.observation_space
+        self.single_action_space = self._task.action_space
+        self.observation_space = batch_space(self.single_observation_space, n)
+        self.action_space = batch_space(self.single_action_space, n)
+        self.metadata = {**self.metadata, "render_fps": 1.0 / self._task.control_interval}
+        self._shape = (n, self._task.n_act)
+        self.steps = np.zeros(n, dtype=np.int64)
+        self.prev_done = np.zeros(n, dtype=np.bool_)
+        self.np_randoms: list[np.random.Generator] = []
+        self._mask = np.ones(n, dtype=np.bool_)
+        self._mask.setflags(write=False)
+        self._saved = np.zeros_like(self._batch.z)
+        self._renderer: Any = None
+
+    # --- attributes shared with the single env ------------------------------------------------
+    task = property(lambda self: self._task, doc="The validated configuration.")
+    Q = property(lambda self: self._task.Q, doc="State weight of the reward (SI).")
+    R = property(lambda self: self._task.R, doc="Action weight of the reward.")
+    B_force = property(lambda self: self._task.B_force, doc="(2, n_act) action -> (u_T, u_L).")
+    x_eq = property(lambda self: self._task.x_eq, doc="Equilibrium surge, m.")
+    z_eq = property(lambda self: self._task.z_eq, doc="Equilibrium mechanical state.")
+    params = property(lambda self: self._task.params)
+    forcing = property(lambda self: self._task.forcing)
+    simulator = property(lambda self: self._task.sim)
+
+    @property
+    def states(self) -> np.ndarray:
+        """Current mechanical states (N, n_mech), SI (a copy)."""
+        return self._batch.z[:, : self._task.n_mech].copy()
+
+    # --- the Gymnasium vector API -------------------------------------------------------------
+    def reset(
+        self,
+        *,
+        seed: int | Sequence[int | None] | None = None,
+        options: dict[str, Any] | None = None,
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        n = self.num_envs
+        if seed is None or isinstance(seed, (int, np.integer)):
+            if seed is not None and (isinstance(seed, bool) or seed < 0):
+                raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+            seeds: list[int | None] = [None if seed is None else int(seed) + i for i in range(n)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != n:
+                raise ValueError(f"seed must be an int or a list of {n} seeds, got {seed!r}")
+        seeded = any(s is not None for s in seeds)
+        # a given seed makes a new generator; otherwise a sub-env keeps its own (or gets
+        # fresh entropy on the first reset), as a single env's reset(seed=None) does
+        self.np_randoms = [
+            seeding.np_random(s)[0] if (s is not None or not self.np_randoms)
+            else self.np_randoms[i]
+            for i, s in enumerate(seeds)
+        ]
+        self._np_random_seed = None if seed is None else seeds[0]
+        per_env = self._split_options(options)
+        b = self._batch
+        for i in range(n):
+            b.reset_path(i, self.np_randoms[i], per_env[i])
+        b.restart_clock(seeded)
+        self.steps[:] = 0
+        self.prev_done[:] = False
+        b.evaluate()
+        return b.obs.copy(), self._info()
+
+    def _split_options(self, options: dict[str, Any] | None) -> list[dict[str, Any] | None]:
+        if options is not None and not isinstance(options, dict):
+            raise TypeError(f"options must be a dict or None, got {options!r}")
+        if options and set(options) - {"state"}:
+            raise ValueError(f'reset options understood: "state"; got {sorted(options)}')
+        if options is None or options.get("state") is None:
+            return [None] * self.num_envs
+        nm = self._task.n_mech
+        z = np.asarray(options["state"], dtype=np.float64)
+        if z.ndim == 1:
+            z = np.broadcast_to(check_state(z, nm), (self.num_envs, nm))
+        elif z.shape != (self.num_envs, nm):
+            raise ValueError(
+                f'options["state"] must have shape ({nm},) or ({self.num_envs}, {nm}), '
+                f"got shape {z.shape}"
+            )
+        return [{"state": check_state(z[i], nm)} for i in range(self.num_envs)]
+
+    def step(
+        self, actions: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        b = self._batch
+        if not b.started:
+            raise RuntimeError("call reset() before step()")
+        b.set_actions(coerce_actions(actions, self._shape))
+        done = self.prev_done
+        any_done = bool(done.any())
+        if any_done:
+            # NEXT_STEP autoreset: the finished sub-envs start afresh and are not advanced
+            # (they are stepped with the others from their new state, which is then put back)
+            for i in np.flatnonzero(done):
+                b.reset_path(int(i), self.np_randoms[i], None)
+            self._saved[done] = b.z[done]
+        b.advance()
+        if any_done:
+            b.z[done] = self._saved[done]
+            b.u[done] = 0.0
+            b.act[done] = 0.0
+        b.evaluate()
+        reward = b.reward.copy()
+        terminated = b.flags[:, F_FAIL].copy()
+        self.steps += 1
+        if self.max_episode_steps is None:
+            truncated = np.zeros(self.num_envs, dtype=np.bool_)
+        else:
+            truncated = self.steps >= self.max_episode_steps
+        if any_done:
+            self.steps[done] = 0
+            reward[done] = 0.0
+            terminated[done] = False
+            truncated[done] = False
+        self.prev_done = terminated | truncated
+        return b.obs.copy(), reward, terminated, truncated, self._info()
+
+    def _reset_done(self) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset the sub-envs that finished in the last step right away (no clock tick).
+
+        For adapters with same-step autoreset (stable-baselines3): afterwards the next
+        :meth:`step` advances every sub-env.  Returns all observations and the info.
+        """
+        b = self._batch
+        done = self.prev_done
+        for i in np.flatnonzero(done):
+            b.reset_path(int(i), self.np_randoms[i], None)
+        self.steps[done] = 0
+        self.prev_done = np.zeros(self.num_envs, dtype=np.bool_)
+        b.evaluate()
+        return b.obs.copy(), self._info()
+
+    def _info(self) -> dict[str, Any]:
+        b = self._batch
+        n = self.num_envs
+        fx = b.flags[:, F_EXCEED_X].copy()
+        fa = b.flags[:, F_EXCEED_A].copy()
+        info = {
+            "cost": (fx | fa).astype(np.float64),
+            "exceed_x": fx,
+            "exceed_alpha": fa,
+            "wave_phase": np.full(n, b.wave_phase),
+            "time": np.full(n, b.time),
+            "state": b.z[:, : self._task.n_mech].copy(),
+            "forces": b.u.copy(),
+        }
+        for key in _INFO_KEYS:
+            info["_" + key] = self._mask
+        return info
+
+    def render(self) -> tuple[np.ndarray, ...] | None:
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass "
+                            "render_mode='rgb_array' to the constructor")
+            return None
+        from .rendering import Renderer
+
+        if self._renderer is None:
+            self._renderer = Renderer(self._task, human=False)
+        b, nm = self._batch, self._task.n_mech
+        return tuple(self._renderer.draw(b.z[i, :nm], b.time, b.u[i]) for i in range(self.num_envs))
+
+    def close_extras(self, **kwargs: Any) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["_renderer"] = None
+        return state
+
+
+class OffshoreCraneVectorEnv(_OffshoreVectorEnv):
+    """Native vector version of :class:`~offshore_gym.envs.OffshoreCraneEnv` (same card and
+    keyword arguments, plus ``num_envs`` and ``max_episode_steps``; see the module
+    docstring for seeding, autoreset and info).
+
+    Example
+    -------
+    >>> import gymnasium as gym, offshore_gym
+    >>> envs = gym.make_vec("OffshoreCrane-v0", num_envs=4)
+    >>> obs, info = envs.reset(seed=0)
+    >>> obs.shape
+    (4, 6)
+    """
+
+    _crane = True
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        max_episode_steps: int | None = None,
+        params: CraneParams | None = None,
+        forcing: WaveForcing | None = None,
+        sigma: float | None = None,
+        actuators: Sequence[str] = ("thruster", "tagline"),
+        control_interval: float | None = None,
+        substeps: int = 8,
+        scheme: str | None = None,
+        max_thrust: float = 1.0e6,
+        max_tagline: float = 5.0e5,
+        x_crit: float = 5.0,
+        alpha_crit: float = 0.1,
+        x_fail: float = 12.0,
+        alpha_fail: float = 0.6,
+        Q: np.ndarray | None = None,  # noqa: N803
+        R: np.ndarray | None = None,  # noqa: N803
+        render_mode: str | None = None,
+    ) -> None:
+        super().__init__(
+            num_envs, max_episode_steps, render_mode, params=params, forcing=forcing,
+            sigma=sigma, actuators=actuators, control_interval=control_interval,
+            substeps=substeps, scheme=scheme, max_thrust=max_thrust, max_tagline=max_tagline,
+            x_crit=x_crit, alpha_crit=alpha_crit, x_fail=x_fail, alpha_fail=alpha_fail, Q=Q, R=R,
+        )
+
+
+class OffshoreBargeVectorEnv(_OffshoreVectorEnv):
+    """Native vector version of :class:`~offshore_gym.envs.OffshoreBargeEnv` (same card and
+    keyword arguments, plus ``num_envs`` and ``max_episode_steps``).
+
+    Example
+    -------
+    >>> import gymnasium as gym, offshore_gym
+    >>> envs = gym.make_vec("OffshoreBarge-v0", num_envs=4)
+    >>> obs, info = envs.reset(seed=0)
+    >>> obs.shape
+    (4, 4)
+    """
+
+    _crane = False
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        max_episode_steps: int | None = None,
+        params: BargeParams | None = None,
+        forcing: WaveForcing | None = None,
+        sigma: float | None = None,
+        actuators: Sequence[str] = ("thruster",),
+        control_interval: float | None = None,
+        substeps: int = 8,
+        scheme: str | None = None,
+        max_thrust: float = 1.0e6,
+        x_crit: float = 5.0,
+        x_fail: float = 12.0,
+        Q: np.ndarray | None = None,  # noqa: N803
+        R: np.ndarray | None = None,  # noqa: N803
+        render_mode: str | None = None,
+    ) -> None:
+        super().__init__(
+            num_envs, max_episode_steps, render_mode, params=params, forcing=forcing,
+            sigma=sigma, actuators=actuators, control_interval=control_interval,
+            substeps=substeps, scheme=scheme, max_thrust=max_thrust, max_tagline=5.0e5,
+            x_crit=x_crit, alpha_crit=0.1, x_fail=x_fail, alpha_fail=0.6, Q=Q, R=R,
+        )
