@@ -14,10 +14,15 @@ Three schemes, each with its declared orders (``SCHEMES``):
     z_{n+1} = z_n + [f(z_n, t_n) + f(z~, t_{n+1})] dt/2 + [g(z_n) + g(z~)] dW_n / 2.
     Strong order 1.0, weak order 2.0 for this additive noise.
 ``rk4``
-    Classical Runge-Kutta for the deterministic case (no white noise; the JONSWAP sea is a
-    smooth random function, so its paths are ODEs): order 4.
+    Classical Runge-Kutta: order 4 for the deterministic case (the JONSWAP sea is a smooth
+    random function, so its paths are ODEs too).  With white noise the noise force is held
+    constant over the step as in the other two schemes (RK4 then integrates the
+    piecewise-constant Wong-Zakai approximation): strong order 1.0 and weak order 2.0 for
+    this additive noise, like Heun, but with a fourth-order drift.  That matters near a
+    lightly damped resonance: at dt = T_w/64 Heun's phase error lowers the resonant
+    amplitude of the 1 %-damped barge by about 4 % (1 % at T_w/128), RK4's by far less.
 
-Both stochastic schemes are written with the white noise entering as the constant force
+All schemes are written with the white noise entering as the constant force
 s_n = epsilon dW_n / dt during the step, since f is affine in the external force:
 f(z, f_e + s_n) dt = f(z, f_e) dt + g(z) dW_n exactly.  With the shaping filter the noise
 drives the filter state w2 instead.
@@ -75,7 +80,7 @@ class Scheme:
 SCHEMES: dict[str, Scheme] = {
     "euler_maruyama": Scheme("euler_maruyama", EM, 1.0, 1.0, 1.0, True, (1.0, 1.0)),
     "heun": Scheme("heun", HEUN, 1.0, 2.0, 2.0, True, (1.0, 1.0, 0.5)),
-    "rk4": Scheme("rk4", RK4, None, None, 4.0, False, (1.0, 1.0, 0.5, 1.0 / 6.0, 1.0 / 24.0)),
+    "rk4": Scheme("rk4", RK4, 1.0, 2.0, 4.0, True, (1.0, 1.0, 0.5, 1.0 / 6.0, 1.0 / 24.0)),
 }
 
 
@@ -124,11 +129,13 @@ def _wave(table, j, t, i, jfreq, jamp, phases, noise):
 
 
 @njit(cache=True)
-def _harmonic_table(t0, dt, n_steps, w):
-    # harmonic force at the half steps t0 + j dt / 2, shared by all paths
+def _harmonic_table(t_start, k0, dt, n_steps, w):
+    # harmonic force at the half steps t_start + (k0 + j / 2) dt, shared by all paths; the
+    # time is formed from the global step index so that a run cut into calls at any step
+    # evaluates the force at bitwise the same times as the whole run
     table = np.empty(2 * n_steps + 1)
     for j in range(2 * n_steps + 1):
-        tj = t0 + 0.5 * j * dt
+        tj = t_start + (k0 + 0.5 * j) * dt
         table[j] = (
             w[W_A] * (w[W_KR] * np.cos(w[W_OMEGA] * tj) + w[W_KI] * np.sin(w[W_OMEGA] * tj))
             + w[W_MEAN]
@@ -156,12 +163,11 @@ def advance_barge(z, t_start, k0, n_steps, dt, p, w, scheme, streams, u, jfreq, 
     noise = int(w[W_NOISE])
     filt = noise == NOISE_FILTERED
     eps = w[W_EPS]
-    stoch = scheme != RK4 and eps > 0.0
+    stoch = eps > 0.0
     scale = eps / np.sqrt(dt)
     track = maxabs.shape[0] > 0
     u_stride = np.int64(0) if u.shape[0] == 1 else np.int64(1)
-    t0 = t_start + k0 * dt
-    table = _harmonic_table(t0, dt, n_steps, w)
+    table = _harmonic_table(t_start, k0, dt, n_steps, w)
     h, hh = dt, 0.5 * dt
     n_paths = z.shape[0]
     n_blocks = (n_paths + BLOCK - 1) // BLOCK
@@ -178,7 +184,8 @@ def advance_barge(z, t_start, k0, n_steps, dt, p, w, scheme, streams, u, jfreq, 
             st[5 * BLOCK + b] = maxabs[i, 1] if track else 0.0
             st[6 * BLOCK + b] = u[np.int64(i) * u_stride, 0]
         for n in range(n_steps):
-            t = t0 + n * h
+            t = t_start + (k0 + n) * h  # global step index: see _harmonic_table
+            t1, t2 = t_start + (k0 + n + 0.5) * h, t_start + (k0 + n + 1) * h
             for b in range(nb):
                 i = lo + b
                 x, v = st[b], st[BLOCK + b]
@@ -186,7 +193,7 @@ def advance_barge(z, t_start, k0, n_steps, dt, p, w, scheme, streams, u, jfreq, 
                 uT = st[6 * BLOCK + b]
                 s = scale * normal_draw(streams[i], k0 + n) if stoch else 0.0
                 f0 = _wave(table, 2 * n, t, i, jfreq, jamp, phases, noise)
-                f2 = _wave(table, 2 * n + 2, t + h, i, jfreq, jamp, phases, noise)
+                f2 = _wave(table, 2 * n + 2, t2, i, jfreq, jamp, phases, noise)
                 k1x, k1v, k1a, k1b = _barge_f(x, v, w1, w2, f0, s, uT, p, w, noise)
                 if scheme == EM:
                     x, v, w1, w2 = x + h * k1x, v + h * k1v, w1 + h * k1a, w2 + h * k1b
@@ -198,7 +205,7 @@ def advance_barge(z, t_start, k0, n_steps, dt, p, w, scheme, streams, u, jfreq, 
                     w1 += hh * (k1a + k2a)
                     w2 += hh * (k1b + k2b)
                 else:
-                    f1 = _wave(table, 2 * n + 1, t + hh, i, jfreq, jamp, phases, noise)
+                    f1 = _wave(table, 2 * n + 1, t1, i, jfreq, jamp, phases, noise)
                     k2x, k2v, k2a, k2b = _barge_f(x + hh * k1x, v + hh * k1v, w1 + hh * k1a,
                                                   w2 + hh * k1b, f1, s, uT, p, w, noise)
                     k3x, k3v, k3a, k3b = _barge_f(x + hh * k2x, v + hh * k2v, w1 + hh * k2a,
@@ -233,12 +240,11 @@ def advance_crane(z, t_start, k0, n_steps, dt, p, w, scheme, streams, u, jfreq, 
     noise = int(w[W_NOISE])
     filt = noise == NOISE_FILTERED
     eps = w[W_EPS]
-    stoch = scheme != RK4 and eps > 0.0
+    stoch = eps > 0.0
     scale = eps / np.sqrt(dt)
     track = maxabs.shape[0] > 0
     u_stride = np.int64(0) if u.shape[0] == 1 else np.int64(1)
-    t0 = t_start + k0 * dt
-    table = _harmonic_table(t0, dt, n_steps, w)
+    table = _harmonic_table(t_start, k0, dt, n_steps, w)
     h, hh, c6 = dt, 0.5 * dt, dt / 6.0
     n_paths = z.shape[0]
     n_blocks = (n_paths + BLOCK - 1) // BLOCK
@@ -258,14 +264,15 @@ def advance_crane(z, t_start, k0, n_steps, dt, p, w, scheme, streams, u, jfreq, 
             iu = np.int64(i) * u_stride
             st[10, b], st[11, b] = u[iu, 0], u[iu, 1]
         for n in range(n_steps):
-            t = t0 + n * h
+            t = t_start + (k0 + n) * h  # global step index: see _harmonic_table
+            t1, t2 = t_start + (k0 + n + 0.5) * h, t_start + (k0 + n + 1) * h
             for b in range(nb):
                 i = lo + b
                 x, a, v, o, w1, w2 = st[0, b], st[1, b], st[2, b], st[3, b], st[4, b], st[5, b]
                 uT, uL = st[10, b], st[11, b]
                 s = scale * normal_draw(streams[i], k0 + n) if stoch else 0.0
                 f0 = _wave(table, 2 * n, t, i, jfreq, jamp, phases, noise)
-                f2 = _wave(table, 2 * n + 2, t + h, i, jfreq, jamp, phases, noise)
+                f2 = _wave(table, 2 * n + 2, t2, i, jfreq, jamp, phases, noise)
                 r = _crane_f(x, a, v, o, w1, w2, f0, s, uT, uL, p, w, noise)
                 if scheme == EM:
                     x, a, v, o = x + h * r[0], a + h * r[1], v + h * r[2], o + h * r[3]
@@ -280,7 +287,7 @@ def advance_crane(z, t_start, k0, n_steps, dt, p, w, scheme, streams, u, jfreq, 
                     w1 += hh * (r[4] + q[4])
                     w2 += hh * (r[5] + q[5])
                 else:
-                    f1 = _wave(table, 2 * n + 1, t + hh, i, jfreq, jamp, phases, noise)
+                    f1 = _wave(table, 2 * n + 1, t1, i, jfreq, jamp, phases, noise)
                     q2 = _crane_f(x + hh * r[0], a + hh * r[1], v + hh * r[2], o + hh * r[3],
                                   w1 + hh * r[4], w2 + hh * r[5], f1, s, uT, uL, p, w, noise)
                     q3 = _crane_f(x + hh * q2[0], a + hh * q2[1], v + hh * q2[2],

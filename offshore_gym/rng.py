@@ -105,7 +105,8 @@ def _ziggurat_slow(stream, j, i, u):
         if f1 + uniform53(retry, k) * (f0 - f1) < 1.0:
             return xs
         k += uint64(1)
-        h = _mix(retry + k * _GOLDEN)
+        # the same indexing as uniform53(retry, k): every retry draw has its own k
+        h = _mix(retry + (k + uint64(1)) * _GOLDEN)
         i = int(h & _MASK8)
         u = _signed_unit(h)
         if abs(u) < _ZRATIO[i]:

@@ -120,12 +120,15 @@ class Simulator:
     dt : float, optional
         Step, s.  Default: wave period / 64.
     scheme : {"heun", "euler_maruyama", "rk4"}, optional
-        Default: ``"heun"`` when the forcing has white noise, otherwise ``"rk4"``.
+        Default: ``"heun"`` when the forcing has white noise, otherwise ``"rk4"``.  All
+        three hold the white-noise force constant over a step; ``"rk4"`` has the most
+        accurate drift (see :mod:`offshore_gym.integrators` for the orders and the cost of
+        Heun's phase error near resonance).
 
     Raises
     ------
     ValueError
-        For ``rk4`` with white noise, and for a step too large for the stiffest mode:
+        For a step too large for the stiffest mode:
         every eigenvalue lambda of the system linearized at its equilibrium must satisfy
         |R(lambda dt)| <= 1 for the scheme's stability polynomial R, and |lambda| dt and
         Omega dt must stay below 1 (the message gives the largest admissible dt).
@@ -148,11 +151,6 @@ class Simulator:
         if scheme not in SCHEMES:
             raise ValueError(f"scheme must be one of {sorted(SCHEMES)}, got {scheme!r}")
         self.scheme: Scheme = SCHEMES[scheme]
-        if self.forcing.has_white_noise and not self.scheme.stochastic:
-            raise ValueError(
-                f"scheme={scheme!r} is for ODEs; forcing has white noise (sigma="
-                f"{self.forcing.sigma}): use 'heun' or 'euler_maruyama'"
-            )
         if dt is None:
             dt = self.forcing.wave_period / DEFAULT_STEPS_PER_PERIOD
         if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not (
