@@ -1,0 +1,64 @@
+"""Multiple-scales analysis of the barge and the crane (``MODEL.md`` section 7).
+
+One import for the whole analysis; the work is split in two modules:
+
+* :mod:`analysis.slowflow` - the slow-flow (amplitude/phase) equations of the primary, 1/2
+  and 1/3 subharmonic resonances of Model A and of the modes of Model B, with every
+  coefficient derived from the model parameters (the derivation is that module's
+  docstring), their fixed points and stability, and the stationary covariance of the
+  random amplitude and phase under white force noise (Lyapunov equation of the linearized
+  slow flow);
+* :mod:`analysis.frc` - frequency-response curves over a grid of wave frequencies, the
+  comparison with the core simulator (deterministic attractor amplitudes and Monte Carlo
+  of the random amplitude), and the frequency-response figure.
+
+Example
+-------
+>>> from offshore_gym import BargeParams, WaveForcing
+>>> from analysis.multiscale import slow_flow, fixed_points
+>>> sf = slow_flow(BargeParams(), WaveForcing(noise="none"), "1/3")
+>>> sf.n, sf.w == sf.omega / 3
+(3, True)
+>>> all(p.amplitude > 0 for p in fixed_points(sf))
+True
+"""
+
+from __future__ import annotations
+
+from .frc import (
+    FrequencyResponse,
+    demodulate,
+    frequency_response,
+    modal_coordinate,
+    plot_frequency_response,
+    random_amplitude_monte_carlo,
+    steady_amplitude_simulated,
+)
+from .slowflow import (
+    RESONANCES,
+    FixedPoint,
+    LinearModes,
+    SlowFlow,
+    fixed_points,
+    linear_modes,
+    random_amplitude_variance,
+    slow_flow,
+)
+
+__all__ = [
+    "RESONANCES",
+    "FixedPoint",
+    "FrequencyResponse",
+    "LinearModes",
+    "SlowFlow",
+    "demodulate",
+    "fixed_points",
+    "frequency_response",
+    "linear_modes",
+    "modal_coordinate",
+    "plot_frequency_response",
+    "random_amplitude_monte_carlo",
+    "random_amplitude_variance",
+    "slow_flow",
+    "steady_amplitude_simulated",
+]
