@@ -7,16 +7,17 @@ construction and can be copied with :func:`dataclasses.replace`.
 The default numbers live in one table, :data:`OPERATING_POINT`, so that re-calibrating the
 operating point is a change in one place.  How they were chosen (see the comments there):
 
-* hull: a box barge of 80 m x 30 m x 5 m draft, i.e. a displacement of
-  rho L B T = 1025 * 80 * 30 * 5 kg = 12.3 kt, the size of a small heavy-lift crane barge;
+* hull: a box barge of 50 m x 30 m x 5 m draft, i.e. a displacement of
+  rho L B T = 1025 * 50 * 30 * 5 kg = 7.7 kt (a small crane pontoon); 50 m is the length
+  at which the 8 s wave's Froude-Krylov surge force is largest;
 * surge added mass: 10 % of the displaced mass, the usual order for a box barge in surge;
-* mooring: the linear stiffness puts the surge natural period near 26 s, so that an 8 s
-  wave is close to three times the natural frequency (the period-3 subharmonic resonance
-  of ``../shared/MODEL.md`` section 4); the cubic term is the hardening of a catenary
-  spread (kappa_3 = c3 L^2 / c1 = 0.1 at the length scale L = 1.65 m);
-* radiation damping: 1 % of critical in surge (the light damping of MODEL.md section 4);
-* load and rope: 5 % of the barge's mass on a 20 m rope with 2 % of critical sway damping
-  (MODEL.md section 2, "Sway damping").
+* mooring, damping and wave: the dimensionalisation (length scale 1.15 m, surge natural
+  frequency = wave frequency / 3.35) of a nondimensional hardening oscillator at which the
+  attractor finder reproduces the paper's Fig. 3 (one period-1, two period-2, one period-3
+  stable motion of the undisturbed barge); ``benchmarks/calibrate.py`` shows the scan and
+  re-checks the result;
+* load and rope: 5 % of the barge's mass on a 30 m rope with 2 % of critical sway damping
+  (MODEL.md section 2, "Sway damping"), chosen to give a dominant period-3 motion.
 """
 
 from __future__ import annotations
@@ -35,44 +36,84 @@ __all__ = [
     "validate_fields",
 ]
 
+# --- the calibration (benchmarks/calibrate.py reproduces and re-checks it) -----------------
+# Nondimensional oscillator of MODEL.md section 4, x = X / L_S, tau = omega_0 t:
+#   x'' + 2 zeta x' + d |x'| x' + x + kappa_3 x^3 = F sin(Omega tau) + p F^2,
+# at (zeta, d, kappa_3, p, F, Omega) = (0.01, 0.004, 0.1, 0.001, 13, 3.35).  A scan over
+# (F, Omega, p, d) with the attractor finder (analysis/attractors.py) found there the
+# paper's four stable motions of the undisturbed barge -- one period-1, two period-2 (the
+# pair that the symmetry x -> -x, t -> t + T/2 maps onto each other when p = 0; the small
+# drift makes them slightly unequal) and one period-3 -- with max |x| = 1.42, 5.7, 5.75 and
+# 2.07, for initial conditions within |x| <= 7, |x'| <= 7 Omega / 2 (8 m at L_S).  Farther
+# out there is a fifth stable motion, the upper branch of the primary resonance (max |x| =
+# 12.5, i.e. 14.4 m), which every scanned point with the period-2 pair also had.  The
+# MODEL.md starting point (d = 0, p = 0.05, F = 4, Omega = 3.3) has a single period-2 orbit
+# (its two stroboscopic phases are one orbit).  Dimensionalised with L_S = 1.15 m, which
+# puts max |X| at 1.63 m (P1), 2.38 m (P3) and 6.5-6.6 m (P2), within 20 % of the paper's
+# 2 m / 2 m / 8 m.
+_LS = 1.15  # length scale L_S, m
+_WAVE_PERIOD = 8.0  # s
+_OMEGA_RATIO = 3.35  # Omega / omega_0: the 8 s wave at 3.35 times the surge natural frequency
+# box barge 50 m x 30 m x 5 m: the length that maximises the Froude-Krylov surge force
+# of the 8 s wave (k L / 2 = pi / 2 with k = Omega^2 / g; MODEL.md section 3)
+_HULL = (50.0, 30.0, 5.0)
+_RHO = 1025.0
+_DISPLACED = _RHO * _HULL[0] * _HULL[1] * _HULL[2]  # m_p = rho L B T = 7.69e6 kg
+_SURGE_MASS = 1.1 * _DISPLACED  # m_p + a_x, a_x = 10 % of the displacement
+_OMEGA0 = 2.0 * math.pi / _WAVE_PERIOD / _OMEGA_RATIO  # 0.2344 rad/s: natural period 26.8 s
+_C1 = _SURGE_MASS * _OMEGA0**2  # 4.65e5 N/m
+# Froude-Krylov k_i of this hull at 8 s (forcing.froude_krylov; k_r = 0 for the box):
+# k_i = 2 rho g B (1 - exp(-k T)) sin(k L / 2) / k
+_K_WAVE = (2.0 * math.pi / _WAVE_PERIOD) ** 2 / 9.81
+_KI = (2.0 * _RHO * 9.81 * _HULL[1] * (1.0 - math.exp(-_K_WAVE * _HULL[2]))
+       * math.sin(0.5 * _K_WAVE * _HULL[0]) / _K_WAVE)  # 2.59e6 N/m
+_F_ND, _P_ND = 13.0, 0.001  # nondimensional force level F and drift p
+_FORCE = _F_ND * _C1 * _LS  # harmonic force amplitude F_h = F c1 L_S = 6.95e6 N
+
 #: Default values of every model field, in SI units.  Calibration edits this table only.
 OPERATING_POINT: dict[str, float] = {
-    # box barge 80 m x 30 m x 5 m (a small heavy-lift barge); m_p = rho L B T
-    "length": 80.0,
-    "beam": 30.0,
-    "draft": 5.0,
-    "mass": 1025.0 * 80.0 * 30.0 * 5.0,
+    # box barge 50 m x 30 m x 5 m (a small crane pontoon); m_p = rho L B T
+    "length": _HULL[0],
+    "beam": _HULL[1],
+    "draft": _HULL[2],
+    "mass": _DISPLACED,
     # surge added mass ~ 10 % of displacement for a box barge
-    "added_mass": 0.1 * 1025.0 * 80.0 * 30.0 * 5.0,
-    "rho": 1025.0,  # sea water, kg/m^3
+    "added_mass": 0.1 * _DISPLACED,
+    "rho": _RHO,  # sea water, kg/m^3
     "gravity": 9.81,
-    # form drag of the hull in surge (small: the flat barge bottom and ends are streamlined
-    # by the surrounding flow only a little; calibrated in the attractor issue)
-    "drag_coefficient": 0.05,
-    # 1 % of critical: 2 * 0.01 * (m_p + a_x) * omega_0 with omega_0 = (2 pi / 8 s) / 3.3
-    "radiation_damping": 2.0 * 0.01 * 13.53e6 * (2.0 * math.pi / 8.0 / 3.3),
-    # (m_p + a_x) omega_0^2: surge natural period 3.3 * 8 s = 26.4 s
-    "c1": 13.53e6 * (2.0 * math.pi / 8.0 / 3.3) ** 2,
+    # form drag of the blunt hull in surge: d = D L_S / (m_p + a_x) = 0.004 with
+    # D = rho c_D B T / 2 gives c_D = 0.38 (bluff barge ends: c_D ~ 0.3-1).  It also keeps
+    # the period-2 pair alive: d = 0.008 (c_D = 0.77) leaves only one of the two
+    # (calibrate.py scan)
+    "drag_coefficient": 2.0 * 0.004 * _SURGE_MASS / _LS / (_RHO * _HULL[1] * _HULL[2]),
+    # 1 % of critical, 2 zeta (m_p + a_x) omega_0 (light radiation damping at the slow
+    # surge frequency, MODEL.md section 4)
+    "radiation_damping": 2.0 * 0.01 * _SURGE_MASS * _OMEGA0,
+    # (m_p + a_x) omega_0^2: surge natural period 3.35 * 8 s = 26.8 s
+    "c1": _C1,
     "c2": 0.0,
-    # kappa_3 = c3 L^2 / c1 = 0.1 with L = 1.65 m (MODEL.md section 4's starting point)
-    "c3": 0.1 * 13.53e6 * (2.0 * math.pi / 8.0 / 3.3) ** 2 / 1.65**2,
-    # crane: 5 % load ratio, 20 m rope, 2 % of critical sway damping (MODEL.md section 2)
-    "load_mass": 0.05 * 13.53e6,
-    "rope_length": 20.0,
+    # hardening catenary spread: kappa_3 = c3 L_S^2 / c1 = 0.1 (the stiffness triples at
+    # X = 4.7 m)
+    "c3": 0.1 * _C1 / _LS**2,
+    # crane: 5 % load ratio and 2 % of critical sway damping (MODEL.md section 2).  Rope
+    # 30 m (pendulum period 11 s): with 20 m the pendulum (9 s) sits near the 8 s wave and
+    # at this sea state only a period-1 motion with 22 deg of swing was found; with 30 m the
+    # period-3 motion is dominant (about 2/3 of the initial conditions; calibrate.py scan
+    # over rope length 10-40 m and sway damping 1-3 %)
+    "load_mass": 0.05 * _SURGE_MASS,
+    "rope_length": 30.0,
     "sway_damping_ratio": 0.02,
     # --- the regular wave (WaveForcing defaults) ---
-    # 8 s wave, ~3.3 times the surge natural frequency (MODEL.md section 4)
-    "wave_period": 8.0,
-    # 3.33 m amplitude (H = 6.7 m): forcing level F = 4 of MODEL.md section 4's
-    # nondimensional oscillator, F = A k_i / ((m_p + a_x) L omega_0^2) with L = 1.65 m
-    "wave_amplitude": 3.333,
-    # Froude-Krylov force of the 80 x 30 x 5 m box in deep water at 8 s (MODEL.md section 3):
-    # k_i = 2 rho g B (1 - exp(-k T)) sin(k L / 2) / k, k = Omega^2 / g
+    # 8 s wave (lambda = 100 m), 3.35 times the surge natural frequency
+    "wave_period": _WAVE_PERIOD,
+    # A = F_h / k_i = 2.68 m (H = 5.4 m, steepness H / lambda = 0.054, below breaking 1/7)
+    "wave_amplitude": _FORCE / _KI,
+    # Froude-Krylov force of the 50 x 30 x 5 m box in deep water at 8 s (MODEL.md section 3)
     "k_r": 0.0,
-    "k_i": 1.5174e6,
-    # drift p = 0.05 of the nondimensional oscillator: A^2 p_d = 0.05 F^2 (m_p + a_x) L omega_0^2;
-    # 9.1e4 N/m^2 is below the full-reflection bound rho g B / 2 = 1.51e5 N/m^2
-    "p_d": 9.104e4,
+    "k_i": _KI,
+    # drift p = 0.001: A^2 p_d = p F^2 c1 L_S = 9.0e4 N, so p_d = 1.25e4 N/m^2, well below
+    # the full-reflection bound rho g B / 2 = 1.51e5 N/m^2
+    "p_d": _P_ND * _F_ND**2 * _C1 * _LS / (_FORCE / _KI) ** 2,
 }
 
 

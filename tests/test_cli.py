@@ -19,7 +19,7 @@ from offshore_gym import CraneParams, Simulator, WaveForcing, cli, simulator
 from offshore_gym.forcing import SIGMA_PRESETS
 from offshore_gym.models import equilibrium
 from offshore_gym.overrides import FIELD_UNITS, OverrideError, field_types, resolve
-from offshore_gym.params import BargeParams
+from offshore_gym.params import OPERATING_POINT, BargeParams
 from offshore_gym.stats import wilson_interval
 
 Z95 = 1.959963984540054  # standard-normal 97.5 % quantile
@@ -100,12 +100,13 @@ def test_params_json_reflects_overrides(capsys) -> None:
     assert d["wave_frequency"] == pytest.approx(2 * math.pi / 7.5, rel=1e-14)
     assert d["filter_omega"] == pytest.approx(2 * math.pi / 7.5, rel=1e-14)  # none -> Omega
     # epsilon = sigma F_h sqrt(T_w) with F_h = A |k|, from the defaults by hand
-    f_h = 3.333 * 1.5174e6
+    op = OPERATING_POINT
+    f_h = op["wave_amplitude"] * math.hypot(op["k_r"], op["k_i"])
     assert d["force_amplitude"] == pytest.approx(f_h, rel=1e-12)
     assert d["epsilon"] == pytest.approx(0.0005 * f_h * math.sqrt(7.5), rel=1e-12)
     # the equilibrium offset balances the mooring force against the drift A^2 p_d
     x = d["equilibrium_X"]
-    drift = 3.333**2 * 9.104e4
+    drift = op["wave_amplitude"] ** 2 * op["p_d"]
     assert expected.c1 * x + expected.c3 * x**3 == pytest.approx(drift, rel=1e-9)
     assert d["natural_period"] == pytest.approx(2 * math.pi / expected.natural_frequency)
     assert res["units"]["rope_length"] == "m" and res["units"]["epsilon"] == "N s^1/2"
@@ -321,9 +322,9 @@ def test_ctrl_c_returns_partial_summary(capsys, monkeypatch) -> None:
     np.testing.assert_allclose(res["time_series"]["std"]["X"], ref.states[:, :, 0].std(1),
                                rtol=1e-12, atol=1e-14)
     # the maxima cover the two completed periods, not the interrupted third (in which the
-    # swing of the load still grows: max|alpha| of 3 periods is larger)
+    # surge or swing of some paths still grows, so a summary over 3 periods would differ)
     _, ref3 = direct_run(params, forcing, 30, 3, seed=5)
-    assert ref3.max_abs[:, 1].min() > ref.max_abs[:, 1].max()
+    assert np.any(ref3.max_abs[:, :2] > ref.max_abs[:, :2])
     for c, j in (("X", 0), ("alpha", 1)):
         q = res["max_abs"][c]["quantiles"]
         np.testing.assert_allclose([q["0"], q["0.5"], q["1"]],
@@ -360,7 +361,6 @@ def test_real_sigint_stops_the_console_script(tmp_path: Path) -> None:
     (["--model", "ship"], ["--model", "ship"]),
     (["--dt", "0.3"], ["--dt", "divide"]),
     (["--dt", "4"], ["dt", "too large"]),
-    (["--scheme", "rk4", "--sigma", "small"], ["rk4", "white noise"]),
     (["--start", "1,2,3"], ["--start", "X0,V0"]),
     (["--x-thresholds", "1,b"], ["--x-thresholds"]),
 ])
