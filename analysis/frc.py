@@ -260,7 +260,7 @@ def random_amplitude_monte_carlo(
     if steps % samples_per_period:
         raise ValueError(f"samples_per_period must divide {steps}, got {samples_per_period}")
     every = steps // samples_per_period
-    sim = Simulator(params, fc, dt=fc.wave_period / steps_per_period)
+    sim = Simulator(params, fc, dt=fc.wave_period / steps_per_period, scheme="heun")
     z0 = sf.state_at(point.amplitude, point.gamma)
     start = sim.run(z0, n_steps=n_transient * steps, n_paths=n_paths, seed=seed, record=False)
     proj = (sf.modes.mass @ sf.phi) / sf.modal_mass

@@ -73,7 +73,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     g.add_argument("--periods", type=positive_int, required=True, metavar="P",
                    help="duration in wave periods T_w (the run lasts P * T_w seconds)")
     g.add_argument("--scheme", choices=sorted(SCHEMES),
-                   help="integration scheme; default heun with white noise, else rk4 "
+                   help="integration scheme; default rk4 "
                         "(rk4 cannot take white noise)")
     g.add_argument("--dt", type=positive_float, metavar="SECONDS",
                    help=f"time step [s]; must divide the wave period. Default: T_w / "

@@ -119,11 +119,12 @@ class Simulator:
         The waves (default: the operating point's regular wave, no noise).
     dt : float, optional
         Step, s.  Default: wave period / 64.
-    scheme : {"heun", "euler_maruyama", "rk4"}, optional
-        Default: ``"heun"`` when the forcing has white noise, otherwise ``"rk4"``.  All
-        three hold the white-noise force constant over a step; ``"rk4"`` has the most
-        accurate drift (see :mod:`offshore_gym.integrators` for the orders and the cost of
-        Heun's phase error near resonance).
+    scheme : {"rk4", "heun", "euler_maruyama"}, optional
+        Default ``"rk4"``.  All three hold the white-noise force constant over a step and
+        have strong order 1 for this additive noise; ``"rk4"`` has the fourth-order drift.
+        ``"heun"`` is about twice as fast per step but its phase error at the default step
+        lowers a lightly damped resonant amplitude by ~4 % and biases the ensemble mean
+        (see :mod:`offshore_gym.integrators`): use it with dt <= T_w/128.
 
     Raises
     ------
@@ -147,7 +148,7 @@ class Simulator:
         self._p = pack_params(params)
         self._w = pack_forcing(self.forcing, params)
         if scheme is None:
-            scheme = "heun" if self.forcing.has_white_noise else "rk4"
+            scheme = "rk4"
         if scheme not in SCHEMES:
             raise ValueError(f"scheme must be one of {sorted(SCHEMES)}, got {scheme!r}")
         self.scheme: Scheme = SCHEMES[scheme]

@@ -19,10 +19,22 @@ of the vector env, whose reset (NEXT_STEP autoreset) takes one vector step while
 goes on.  Episodes therefore start at varied wave phases.
 
 Randomness.  At each reset a sub-environment draws, from its own ``np_random`` and in this
-order, the start-state perturbation (unless ``options["state"]`` is given) and the key of
-its noise stream (:func:`offshore_gym.rng.key_from_seed`); its white-noise draws are path 0
-of that key at the global substep index.  Sub-environment i of a vector env seeded with s
-is therefore the single env seeded with s + i, draw for draw.
+order, the start-state perturbation (unless ``options["state"]`` or
+``options["attractor"]`` is given) and the key of its noise stream
+(:func:`offshore_gym.rng.key_from_seed`); its white-noise draws are path 0 of that key at
+the global substep index.  Sub-environment i of a vector env seeded with s is therefore
+the single env seeded with s + i, draw for draw.
+
+Starting on an attractor.  ``reset(options={"attractor": name})`` starts the episode on
+the named periodic attractor of the undisturbed system (the env's params and regular
+wave, noise "none"), at the wave phase of the reset: the attractors' stroboscopic points
+sit at wave phase 0 (t = 0 mod T_w), so the start state is the stroboscopic point
+``points[j]`` (``j = options.get("attractor_point", 0)``) carried forward over the phase
+offset tau = t mod T_w by the deterministic flow (the core Simulator, RK4 on the env's
+time grid, noise none).  With tau = 0 it is the point itself.  The attractors come from
+:func:`analysis.catalog.attractor_catalog` (box "near"; free for the default parameters,
+cached in-process and on disk otherwise; imported lazily, because ``analysis`` imports
+this package).  An unknown name raises ValueError listing the valid ones.
 """
 
 from __future__ import annotations
@@ -234,22 +246,99 @@ class Task:
         self.observation_space = spaces.Box(-self.obs_high, self.obs_high, dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(self.n_act,), dtype=np.float32)
         self.n_obs = len(high)
+        # attractor starts (reset options): the catalogue, looked up on first use, and the
+        # start states already integrated to a phase offset
+        self._attractors: dict[str, Any] | None = None
+        self._offset_states: dict[tuple[str, int, int, float], np.ndarray] = {}
 
-    def start_state(self, rng: np.random.Generator, options: dict[str, Any] | None) -> np.ndarray:
-        """The mechanical start state: ``options["state"]`` or z_eq + N(0, diag(init_std^2))."""
-        if options is not None and not isinstance(options, dict):
-            raise TypeError(f"options must be a dict or None, got {options!r}")
-        if options and set(options) - {"state"}:
-            raise ValueError(f'reset options understood: "state"; got {sorted(options)}')
-        if options and "state" in options and options["state"] is not None:
-            z0 = check_state(options["state"], self.n_mech)
+    def start_state(self, rng: np.random.Generator, options: dict[str, Any] | None,
+                    step: int = 0) -> np.ndarray:
+        """The mechanical start state at global substep ``step``: ``options["state"]``,
+        the attractor ``options["attractor"]`` at the wave phase of that step (see the
+        module docstring and :meth:`attractor_state`), or z_eq + N(0, diag(init_std^2))."""
+        options = check_options(options)
+        state = options.get("state")
+        name = options.get("attractor")
+        point = options.get("attractor_point")
+        if state is not None and name is not None:
+            raise ValueError('give options["state"] or options["attractor"], not both')
+        if point is not None and name is None:
+            raise ValueError(f'options["attractor_point"]={point!r} needs options["attractor"]')
+        if state is not None:
+            return check_state(state, self.n_mech)
+        if name is not None:
+            return self.attractor_state(name, step, 0 if point is None else point)
+        return self.z_eq + self.init_std * rng.standard_normal(self.n_mech)
+
+    def attractors(self) -> dict[str, Any]:
+        """The periodic attractors of the undisturbed system by name
+        (:func:`analysis.catalog.attractor_catalog`, box "near"), looked up once."""
+        if self._attractors is None:
+            from analysis.catalog import attractor_catalog  # lazy: analysis imports us
+
+            self._attractors = {a.name: a for a in attractor_catalog(self.params, self.forcing)}
+        return self._attractors
+
+    def attractor_state(self, name: Any, step: int, point: Any = 0) -> np.ndarray:
+        """State at global substep ``step`` on attractor ``name``: its stroboscopic point
+        ``point`` (at wave phase 0) advanced by the deterministic flow over the phase
+        offset tau = (step dt) mod T_w.
+
+        The flow is the core Simulator with RK4 and noise "none": on the env's own grid of
+        ``tau / dt`` steps when dt divides T_w, else on ceil(tau / dt) equal steps that land
+        on tau exactly.
+        """
+        atts = self.attractors()
+        if not isinstance(name, str) or name not in atts:
+            raise ValueError(f'options["attractor"] must be one of {sorted(atts)} (the '
+                             f"attractors of the undisturbed system), got {name!r}")
+        a = atts[name]
+        if isinstance(point, bool) or not isinstance(point, (int, np.integer)) or not (
+            0 <= point < a.period
+        ):
+            raise ValueError(f'options["attractor_point"] must be an integer in [0, {a.period}) '
+                             f"for the period-{a.period} attractor {name}, got {point!r}")
+        t_w = self.forcing.wave_period
+        spp = round(t_w / self.dt)
+        if spp >= 1 and abs(spp * self.dt - t_w) <= 1e-9 * t_w:
+            n, h = int(step) % spp, self.dt
         else:
-            z0 = self.z_eq + self.init_std * rng.standard_normal(self.n_mech)
-        return z0
+            tau = math.fmod(step * self.dt, t_w)
+            n = math.ceil(tau / self.dt - 1e-9)
+            h = tau / n if n else self.dt
+        key = (name, int(point), n, h)
+        if key not in self._offset_states:
+            z = np.array(a.points[int(point)], dtype=np.float64)
+            if n:
+                from analysis.catalog import undisturbed
+
+                sim = Simulator(self.params, undisturbed(self.forcing), dt=h, scheme="rk4")
+                z = sim.run(z, n_steps=n, record=False, seed=0).final[0, : self.n_mech].copy()
+            z.setflags(write=False)
+            if len(self._offset_states) > 4096:  # many control-interval phases: bound it
+                self._offset_states.clear()
+            self._offset_states[key] = z
+        return self._offset_states[key].copy()
 
     def time(self, k: int) -> float:
         """Sea time of global substep k, s."""
         return k * self.dt
+
+
+#: The keys of reset(options=...).
+RESET_OPTIONS = ("state", "attractor", "attractor_point")
+
+
+def check_options(options: Any) -> dict[str, Any]:
+    """``options`` as a dict (None -> {}), or TypeError / ValueError naming the bad key."""
+    if options is None:
+        return {}
+    if not isinstance(options, dict):
+        raise TypeError(f"options must be a dict or None, got {options!r}")
+    if set(options) - set(RESET_OPTIONS):
+        understood = ", ".join(f'"{k}"' for k in RESET_OPTIONS)
+        raise ValueError(f"reset options understood: {understood}; got {sorted(options)}")
+    return options
 
 
 def check_state(value: Any, n: int, name: str = 'options["state"]') -> np.ndarray:
@@ -338,19 +427,22 @@ class Batch:
         # cost on an oversubscribed machine).  Results do not depend on the thread count.
         self._serial = n <= BLOCK
 
+    def next_clock(self, seeded: bool) -> int:
+        """The substep counter a full reset sets: 0 after a seed (or the first reset), else
+        one control interval later."""
+        return 0 if (seeded or not self.started) else self.k + self.task.substeps
+
     def restart_clock(self, seeded: bool) -> None:
-        """Clock rule of a full reset: t = 0 after a seed (or the first reset), else one
-        control interval later."""
-        if seeded or not self.started:
-            self.k = 0
-        else:
-            self.k += self.task.substeps
+        """Apply the clock rule of a full reset (:meth:`next_clock`)."""
+        self.k = self.next_clock(seeded)
         self.started = True
 
-    def reset_path(self, i: int, rng: np.random.Generator, options: dict[str, Any] | None) -> None:
-        """Draw path ``i``'s start state and noise key from ``rng`` (in that order)."""
+    def reset_path(self, i: int, rng: np.random.Generator, options: dict[str, Any] | None,
+                   step: int | None = None) -> None:
+        """Draw path ``i``'s start state (for the episode starting at global substep
+        ``step``, default the current one) and noise key from ``rng`` (in that order)."""
         task = self.task
-        z0 = task.start_state(rng, options)
+        z0 = task.start_state(rng, options, self.k if step is None else step)
         key = key_from_seed(rng)
         self.z[i] = 0.0
         self.z[i, : task.n_mech] = z0
@@ -492,7 +584,8 @@ class OffshoreEnv(gym.Env):
     ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
         b = self._batch
-        b.reset_path(0, self.np_random, options)  # validates options before the clock moves
+        # validates options before the clock moves; an attractor start needs the new time
+        b.reset_path(0, self.np_random, options, b.next_clock(seed is not None))
         b.restart_clock(seed is not None)
         b.evaluate()
         if self.render_mode == "human":

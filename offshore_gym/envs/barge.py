@@ -18,14 +18,15 @@ class OffshoreBargeEnv(OffshoreEnv):
 
     ## Description
 
-    A box barge (80 m x 30 m x 5 m draft) moored by catenary chains (hardening cubic
+    A box barge (50 m x 30 m x 5 m draft) moored by catenary chains (hardening cubic
     restoring force, surge natural period about 26 s) moves in surge X under a regular
     8 s wave with random (white-noise) perturbations and the mean wave drift, which
     shifts its equilibrium to X_eq.  The agent commands a thruster to keep X - X_eq small.
     The nonlinear oscillator is the paper's Model A (``MODEL.md`` sections 1 and 4): it
     has coexisting small- and large-amplitude responses, and noise can make the barge jump
     between them.  Integrated by the core :class:`~offshore_gym.Simulator` with
-    ``substeps`` stochastic Heun steps per control interval, the thrust held constant.
+    ``substeps`` RK4 steps per control interval (the white-noise force held constant over
+    each step), the thrust held constant.
 
     ## Action Space
 
@@ -80,7 +81,7 @@ class OffshoreBargeEnv(OffshoreEnv):
     | actuators | tuple of str | ("thruster",) | the only actuator of Model A |
     | control_interval | float or None | T_w / 16 = 0.5 s | time per step, s |
     | substeps | int | 8 | integrator steps per control interval |
-    | scheme | str or None | heun (rk4 if no noise) | integration scheme |
+    | scheme | str or None | rk4 | integration scheme (``Simulator``) |
     | max_thrust | float | 1.0e6 | thruster force at action 1, N |
     | x_crit | float | 5.0 | safety limit of info["cost"], m |
     | x_fail | float | 12.0 | termination limit, m |

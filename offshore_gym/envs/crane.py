@@ -18,15 +18,16 @@ class OffshoreCraneEnv(OffshoreEnv):
 
     ## Description
 
-    A box barge (80 m x 30 m x 5 m draft) moored by catenary chains moves in surge X; a
-    load of 5 % of its mass hangs on a 20 m rope from a point fixed on the barge and
+    A box barge (50 m x 30 m x 5 m draft) moored by catenary chains moves in surge X; a
+    load of 5 % of its mass hangs on a 30 m rope from a point fixed on the barge and
     swings by the angle alpha.  A regular 8 s wave with random (white-noise) perturbations
     pushes the barge; the mean wave drift shifts its equilibrium to X_eq.  The agent
     commands a thruster on the barge and/or a horizontal tagline on the load to keep the
     sway alpha and the surge excursion X - X_eq small.  The equations of motion are
     ``offshore_gym.models`` (``MODEL.md`` section 2), integrated by the core
-    :class:`~offshore_gym.Simulator` with ``substeps`` steps of the stochastic Heun scheme
-    per control interval; the forces are held constant over the interval.
+    :class:`~offshore_gym.Simulator` with ``substeps`` RK4 steps per control interval (the
+    white-noise force held constant over each step); the control forces are held constant
+    over the interval.
 
     ## Action Space
 
@@ -93,7 +94,7 @@ class OffshoreCraneEnv(OffshoreEnv):
     | actuators | tuple of str | (thruster, tagline) | which actuators the action drives |
     | control_interval | float or None | T_w / 16 = 0.5 s | time per step, s |
     | substeps | int | 8 | integrator steps per control interval |
-    | scheme | str or None | heun (rk4 if no noise) | integration scheme |
+    | scheme | str or None | rk4 | integration scheme (``Simulator``) |
     | max_thrust | float | 1.0e6 | thruster force at action 1, N |
     | max_tagline | float | 5.0e5 | tagline force at action 1, N |
     | x_crit, alpha_crit | float | 5.0, 0.1 | safety limits of info["cost"], m, rad |

@@ -20,6 +20,12 @@ by ``make_vec`` from the registration) truncates each sub-environment's episodes
 Info: a dict of arrays over the sub-environments with the keys of the single env
 ("cost", "exceed_x", "exceed_alpha", "wave_phase", "time", "state" (N, n_mech), "forces"
 (N, 2)) and the boolean masks "_<key>" (all True) of the Gymnasium vector convention.
+
+Reset options: ``{"state": z}`` with z of shape (n_mech,) for every sub-env or (N, n_mech);
+``{"attractor": name}`` starts every sub-env on that attractor (``_base``: at the shared
+wave phase of the reset), ``{"attractor": [name_0, ..., name_{N-1}]}`` one each (None: the
+default start); ``"attractor_point"`` likewise an int or N of them.  Options apply to the
+reset they are passed to; autoresets use the default start.
 """
 
 from __future__ import annotations
@@ -35,7 +41,16 @@ from gymnasium.vector.utils import batch_space
 
 from ..forcing import WaveForcing
 from ..params import BargeParams, CraneParams
-from ._base import F_EXCEED_A, F_EXCEED_X, F_FAIL, Batch, Task, check_state, coerce_actions
+from ._base import (
+    F_EXCEED_A,
+    F_EXCEED_X,
+    F_FAIL,
+    Batch,
+    Task,
+    check_options,
+    check_state,
+    coerce_actions,
+)
 
 __all__ = ["OffshoreCraneVectorEnv", "OffshoreBargeVectorEnv"]
 
@@ -132,8 +147,9 @@ class _OffshoreVectorEnv(VectorEnv):
         self._np_random_seed = None if seed is None else seeds[0]
         per_env = self._split_options(options)
         b = self._batch
+        step = b.next_clock(seeded)  # the episodes' start time (attractor starts need it)
         for i in range(n):
-            b.reset_path(i, self.np_randoms[i], per_env[i])
+            b.reset_path(i, self.np_randoms[i], per_env[i], step)
         b.restart_clock(seeded)
         self.steps[:] = 0
         self.prev_done[:] = False
@@ -141,22 +157,39 @@ class _OffshoreVectorEnv(VectorEnv):
         return b.obs.copy(), self._info()
 
     def _split_options(self, options: dict[str, Any] | None) -> list[dict[str, Any] | None]:
-        if options is not None and not isinstance(options, dict):
-            raise TypeError(f"options must be a dict or None, got {options!r}")
-        if options and set(options) - {"state"}:
-            raise ValueError(f'reset options understood: "state"; got {sorted(options)}')
-        if options is None or options.get("state") is None:
-            return [None] * self.num_envs
-        nm = self._task.n_mech
-        z = np.asarray(options["state"], dtype=np.float64)
-        if z.ndim == 1:
-            z = np.broadcast_to(check_state(z, nm), (self.num_envs, nm))
-        elif z.shape != (self.num_envs, nm):
-            raise ValueError(
-                f'options["state"] must have shape ({nm},) or ({self.num_envs}, {nm}), '
-                f"got shape {z.shape}"
-            )
-        return [{"state": check_state(z[i], nm)} for i in range(self.num_envs)]
+        """Per-sub-env options: ``"state"`` of shape (n_mech,) (all) or (N, n_mech);
+        ``"attractor"`` a name (all) or a sequence of N names or None (None: the default
+        start); ``"attractor_point"`` an int (all) or a sequence of N."""
+        options = check_options(options)
+        n = self.num_envs
+        per_env: list[dict[str, Any]] = [{} for _ in range(n)]
+        if options.get("state") is not None:
+            nm = self._task.n_mech
+            z = np.asarray(options["state"], dtype=np.float64)
+            if z.ndim == 1:
+                z = np.broadcast_to(check_state(z, nm), (n, nm))
+            elif z.shape != (n, nm):
+                raise ValueError(
+                    f'options["state"] must have shape ({nm},) or ({n}, {nm}), '
+                    f"got shape {z.shape}"
+                )
+            for i in range(n):
+                per_env[i]["state"] = check_state(z[i], nm)
+        for key in ("attractor", "attractor_point"):
+            value = options.get(key)
+            if value is None:
+                continue
+            if isinstance(value, (str, int, np.integer)):
+                values = [value] * n
+            else:
+                values = list(value) if isinstance(value, Sequence) else [value]
+                if len(values) != n:
+                    raise ValueError(f'options["{key}"] must be one value or a sequence of {n} '
+                                     f"(one per sub-environment), got {value!r}")
+            for i, v in enumerate(values):
+                if v is not None:
+                    per_env[i][key] = v
+        return [d or None for d in per_env]
 
     def step(
         self, actions: np.ndarray

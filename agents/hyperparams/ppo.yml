@@ -1,0 +1,39 @@
+# PPO hyperparameters per environment id (rl-baselines3-zoo layout).
+#
+# Control interval T_w / 16 = 0.5 s: gamma = 0.99 discounts over ~100 steps = 50 s, about
+# six wave periods and two surge periods (26 s), long enough to see a sway or a surge cycle
+# through.  n_envs x n_steps = 4096 transitions per rollout (16 episodes' worth of wave
+# periods); batch_size divides it.  The policy's first layer sees the observation divided
+# by the environment's reference scales (agents/ppo.py: ScaledObservation), so no
+# VecNormalize statistics are needed beside the model zip.
+OffshoreCrane-v0:
+  n_envs: 16
+  n_timesteps: !!float 1e6
+  policy: 'MlpPolicy'
+  n_steps: 256
+  batch_size: 256
+  gamma: 0.99
+  gae_lambda: 0.95
+  learning_rate: !!float 3e-4
+  ent_coef: 0.0
+  clip_range: 0.2
+  n_epochs: 10
+  max_grad_norm: 0.5
+  vf_coef: 0.5
+  policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), log_std_init=-1.0, ortho_init=True)"
+
+OffshoreBarge-v0:
+  n_envs: 16
+  n_timesteps: !!float 5e5
+  policy: 'MlpPolicy'
+  n_steps: 256
+  batch_size: 256
+  gamma: 0.99
+  gae_lambda: 0.95
+  learning_rate: !!float 3e-4
+  ent_coef: 0.0
+  clip_range: 0.2
+  n_epochs: 10
+  max_grad_norm: 0.5
+  vf_coef: 0.5
+  policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), log_std_init=-1.0, ortho_init=True)"

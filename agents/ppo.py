@@ -1,0 +1,483 @@
+"""Train PPO (stable-baselines3) on the native vector environment.
+
+:func:`train` reads the hyperparameters of an environment id from
+``agents/hyperparams/ppo.yml`` (the rl-baselines3-zoo layout), overrides them with the
+caller's, and runs PPO on ``gymnasium.make_vec(env_id, num_envs=n_envs)`` seen through
+:class:`offshore_gym.envs.SB3VecEnvAdapter`, optionally with risk shaping
+(:mod:`agents.shaping`).  Everything a rerun needs is written to ``out_dir``:
+
+==========================  ===============================================================
+``model.zip``               the final model (``PPO.load``)
+``config.yml``              the resolved configuration: hyperparameters, env kwargs, shaping
+``seed.txt``                the seed
+``command.txt``             the exact command line (``sys.argv``) and the train() call
+``learning_curve.csv/png``  per rollout: timesteps, mean training return (unshaped) and
+                            length of the episodes finished in it; per evaluation: the mean
+                            eval return
+``evaluations.npz``         SB3's EvalCallback record (deterministic policy, separate env)
+``best_model.zip``          best model on the evaluation env
+``checkpoints/``            ``ppo_<steps>_steps.zip`` every ``checkpoint_freq`` steps
+==========================  ===============================================================
+
+If ``out_dir/checkpoints`` holds a checkpoint, training resumes from the latest one and
+runs to the requested total number of timesteps.
+
+The policy network's input is the observation divided by fixed reference scales of the
+environment (``task.reference_scale``: x_crit, alpha_crit and the velocities of those
+amplitudes at the natural frequencies; 1 for cos phi, sin phi), a parameter-free first
+layer (:class:`ScaledObservation`) stored in the zip, so a saved model needs no separate
+normalization statistics.
+
+Determinism: ``torch.set_num_threads(1)``, ``device="cpu"`` and SB3's ``seed`` (which
+seeds torch, NumPy's legacy global generator for SB3 internals, and the env through the
+adapter) make two runs with one seed identical.
+
+Command line: ``python -m agents.ppo --env OffshoreCrane-v0 --timesteps 200000 --seed 0
+--out runs/ppo_crane``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import os
+import shlex
+import sys
+import warnings
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import gymnasium
+import numpy as np
+import torch
+import yaml
+from stable_baselines3 import PPO
+from stable_baselines3.common.callbacks import (
+    BaseCallback,
+    CallbackList,
+    CheckpointCallback,
+    EvalCallback,
+)
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+from stable_baselines3.common.vec_env import VecMonitor
+
+import offshore_gym  # noqa: F401  (registers the environments)
+
+__all__ = [
+    "HYPERPARAMS_FILE",
+    "ScaledObservation",
+    "load_hyperparams",
+    "make_env",
+    "train",
+    "main",
+]
+
+#: The zoo-style hyperparameter file.
+HYPERPARAMS_FILE = Path(__file__).parent / "hyperparams" / "ppo.yml"
+
+# keys of the YAML file that are not PPO() keywords
+_META_KEYS = ("n_envs", "n_timesteps", "policy", "policy_kwargs")
+_PPO_KEYS = ("n_steps", "batch_size", "gamma", "gae_lambda", "learning_rate", "ent_coef",
+             "clip_range", "n_epochs", "max_grad_norm", "vf_coef", "target_kl",
+             "normalize_advantage", "use_sde", "sde_sample_freq")
+
+
+class ScaledObservation(BaseFeaturesExtractor):
+    """Features = observation / scale (a fixed, parameter-free first layer).
+
+    Parameters
+    ----------
+    observation_space : gymnasium.spaces.Box
+    scale : sequence of float
+        One positive scale per observation component.
+    """
+
+    def __init__(self, observation_space: gymnasium.spaces.Box, scale: Sequence[float]) -> None:
+        scale = np.asarray(scale, dtype=np.float32)
+        if scale.shape != observation_space.shape or not np.all(scale > 0):
+            raise ValueError(f"scale must be {observation_space.shape} positive numbers, "
+                             f"got {scale.tolist()}")
+        super().__init__(observation_space, features_dim=int(scale.size))
+        self.register_buffer("inv_scale", torch.as_tensor(1.0 / scale))
+
+    def forward(self, observations: torch.Tensor) -> torch.Tensor:
+        return observations * self.inv_scale
+
+
+def observation_scale(task: Any) -> list[float]:
+    """Reference scale of each observation component of an offshore env's ``task``."""
+    scale = np.asarray(task.reference_scale)[np.asarray(task.obs_index)]
+    return [float(v) for v in scale] + [1.0, 1.0]
+
+
+def load_hyperparams(env_id: str, path: str | os.PathLike | None = None) -> dict[str, Any]:
+    """The hyperparameters of ``env_id`` from the zoo-style YAML file."""
+    path = HYPERPARAMS_FILE if path is None else Path(path)
+    with open(path) as fh:
+        table = yaml.safe_load(fh)
+    if env_id not in table:
+        raise ValueError(f"no hyperparameters for env_id {env_id!r} in {path} "
+                         f"(has {sorted(table)})")
+    return dict(table[env_id])
+
+
+def _linear_schedule(initial: float) -> Callable[[float], float]:
+    def schedule(progress_remaining: float) -> float:
+        return progress_remaining * initial
+
+    return schedule
+
+
+def _schedule(name: str, value: Any) -> float | Callable[[float], float]:
+    """A number, or zoo's "lin_<x>" string for a linear decay to zero."""
+    if isinstance(value, str):
+        if value.startswith("lin_"):
+            return _linear_schedule(float(value[4:]))
+        raise ValueError(f"{name} must be a number or 'lin_<number>', got {value!r}")
+    return float(value)
+
+
+def _policy_kwargs(text: str | dict | None) -> dict[str, Any]:
+    """Evaluate zoo's policy_kwargs string with only dict, list and torch.nn in scope."""
+    if text is None:
+        return {}
+    if isinstance(text, dict):
+        return dict(text)
+    if not isinstance(text, str):
+        raise TypeError(f"policy_kwargs must be a string or a dict, got {text!r}")
+    value = eval(text, {"__builtins__": {}}, {"dict": dict, "list": list, "nn": torch.nn,
+                                               "True": True, "False": False})  # noqa: S307
+    if not isinstance(value, dict):
+        raise ValueError(f"policy_kwargs must evaluate to a dict, got {value!r}")
+    return value
+
+
+def make_env(env_id: str, n_envs: int, env_kwargs: dict[str, Any] | None = None,
+             risk_shaping: dict[str, Any] | None = None, gamma: float = 0.99) -> Any:
+    """The native vector env (optionally risk-shaped) as an SB3 VecEnv with episode stats."""
+    from offshore_gym.envs import SB3VecEnvAdapter
+
+    venv = gymnasium.make_vec(env_id, num_envs=n_envs, vectorization_mode="vector_entry_point",
+                              **(env_kwargs or {}))
+    # the monitor sits inside the shaping: the episode returns it records (learning curve,
+    # SB3's ep_rew_mean) are the task's own, unshaped returns
+    env = VecMonitor(SB3VecEnvAdapter(venv))
+    if risk_shaping:
+        from .shaping import RiskShapingVecEnv
+
+        opts = dict(risk_shaping)
+        opts.setdefault("gamma", gamma)
+        env = RiskShapingVecEnv(env, **opts)
+    return env
+
+
+class _Progress(BaseCallback):
+    """tqdm bar over the timesteps of this run (stable-baselines3's own bar needs rich)."""
+
+    def __init__(self, total: int, initial: int) -> None:
+        super().__init__()
+        self.total, self.initial = total, initial
+        self.bar: Any = None
+
+    def _on_training_start(self) -> None:
+        from tqdm.auto import tqdm
+
+        self.bar = tqdm(total=self.total, initial=self.initial, unit="step", desc="PPO")
+
+    def _on_step(self) -> bool:
+        self.bar.update(self.training_env.num_envs)
+        return True
+
+    def _on_training_end(self) -> None:
+        self.bar.close()
+
+
+class _Curve(BaseCallback):
+    """Learning curve rows: per rollout the training returns, per evaluation the eval return."""
+
+    def __init__(self, rows: list[dict[str, float]], eval_cb: EvalCallback | None) -> None:
+        super().__init__()
+        self.rows = rows
+        self.eval_cb = eval_cb
+        self._n_eval = 0
+        self._episodes: list[tuple[float, int]] = []
+
+    def _on_step(self) -> bool:
+        for info in self.locals.get("infos", []):
+            ep = info.get("episode")
+            if ep is not None:
+                self._episodes.append((float(ep["r"]), int(ep["l"])))
+        return True
+
+    def _on_rollout_end(self) -> None:
+        row: dict[str, float] = {"timesteps": self.num_timesteps, "kind": "train"}
+        if self._episodes:
+            r = np.array([e[0] for e in self._episodes])
+            row.update(mean_return=float(r.mean()), n_episodes=len(r),
+                       mean_length=float(np.mean([e[1] for e in self._episodes])))
+        else:
+            row.update(mean_return=math.nan, n_episodes=0, mean_length=math.nan)
+        self._episodes = []
+        self.rows.append(row)
+        self._eval_row()
+
+    def _eval_row(self) -> None:
+        cb = self.eval_cb
+        if cb is not None and len(cb.evaluations_timesteps) > self._n_eval:
+            self._n_eval = len(cb.evaluations_timesteps)
+            res = np.asarray(cb.evaluations_results[-1], dtype=float)
+            lens = np.asarray(cb.evaluations_length[-1], dtype=float)
+            self.rows.append({"timesteps": int(cb.evaluations_timesteps[-1]), "kind": "eval",
+                              "mean_return": float(res.mean()), "n_episodes": int(res.size),
+                              "mean_length": float(lens.mean())})
+
+    def _on_training_end(self) -> None:
+        self._eval_row()
+
+
+_CURVE_FIELDS = ("timesteps", "kind", "mean_return", "n_episodes", "mean_length")
+
+
+def _read_curve(path: Path) -> list[dict[str, Any]]:
+    if not path.exists():
+        return []
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def _write_curve(rows: list[dict[str, Any]], out: Path, title: str) -> None:
+    with open(out / "learning_curve.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=_CURVE_FIELDS)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: r.get(k, "") for k in _CURVE_FIELDS})
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    for kind, style in (("train", "-"), ("eval", "o-")):
+        pts = [(float(r["timesteps"]), float(r["mean_return"])) for r in rows
+               if r.get("kind") == kind and r.get("mean_return") not in ("", None)
+               and math.isfinite(float(r["mean_return"]))]
+        if pts:
+            ax.plot(*zip(*pts, strict=True), style, label=kind, ms=3)
+    ax.set_xlabel("timesteps")
+    ax.set_ylabel("mean episode return")
+    ax.set_title(title)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out / "learning_curve.png", dpi=100)
+    plt.close(fig)
+
+
+def _latest_checkpoint(ckpt_dir: Path) -> tuple[Path, int] | None:
+    best = None
+    for p in ckpt_dir.glob("ppo_*_steps.zip"):
+        try:
+            steps = int(p.stem.split("_")[1])
+        except (IndexError, ValueError):
+            continue
+        if best is None or steps > best[1]:
+            best = (p, steps)
+    return best
+
+
+def train(
+    env_id: str = "OffshoreCrane-v0",
+    timesteps: int | None = None,
+    seed: int = 0,
+    out_dir: str | os.PathLike = "runs/ppo",
+    risk_shaping: dict[str, Any] | None = None,
+    *,
+    hyperparams: dict[str, Any] | None = None,
+    hyperparams_file: str | os.PathLike | None = None,
+    env_kwargs: dict[str, Any] | None = None,
+    eval_freq: int = 20_000,
+    n_eval_episodes: int = 8,
+    checkpoint_freq: int = 50_000,
+    progress: bool = True,
+    verbose: int = 0,
+) -> PPO:
+    """Train PPO and write the run's artefacts to ``out_dir`` (module docstring).
+
+    Parameters
+    ----------
+    env_id : str
+        A registered offshore environment id with an entry in the hyperparameter file.
+    timesteps : int, optional
+        Total environment steps (default: the file's ``n_timesteps``).
+    seed : int
+        Seed of PPO, torch and the training env (the eval env uses ``seed + 1_000_000``).
+    out_dir : path
+        Output folder (created; resumed from if it holds checkpoints).
+    risk_shaping : dict, optional
+        Keyword arguments of :class:`agents.shaping.RiskShapingVecEnv` (``risk``,
+        ``kappa``, ``mode``, ``gamma`` defaulting to PPO's gamma); the evaluation env is
+        not shaped (it reports the task's own return).  A callable risk is recorded in
+        config.yml by its qualified name.
+    hyperparams : dict, optional
+        Overrides of the file's entries (same keys, e.g. ``{"n_envs": 4,
+        "policy_kwargs": "dict(net_arch=[8])"}``).
+    hyperparams_file : path, optional
+        Another zoo-style YAML file.
+    env_kwargs : dict, optional
+        Constructor arguments of the environment (sigma, params, forcing, ...).
+    eval_freq, checkpoint_freq : int
+        Periods in total timesteps of the evaluation and of the checkpoints.
+    n_eval_episodes : int
+        Episodes per evaluation.
+    progress : bool
+        Show a tqdm bar.
+    verbose : int
+        SB3 verbosity.
+
+    Returns
+    -------
+    PPO
+        The trained model.
+    """
+    for name, value in (("seed", seed), ("eval_freq", eval_freq),
+                        ("checkpoint_freq", checkpoint_freq), ("n_eval_episodes", n_eval_episodes)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < (
+            0 if name == "seed" else 1
+        ):
+            raise ValueError(f"{name} must be a {'non-negative' if name == 'seed' else 'positive'}"
+                             f" integer, got {value!r}")
+    hp = load_hyperparams(env_id, hyperparams_file)
+    if hyperparams:
+        unknown = set(hyperparams) - set(_META_KEYS) - set(_PPO_KEYS)
+        if unknown:
+            raise TypeError(f"unknown hyperparameters {sorted(unknown)}")
+        hp.update(hyperparams)
+    unknown = set(hp) - set(_META_KEYS) - set(_PPO_KEYS)
+    if unknown:
+        raise ValueError(f"unknown keys {sorted(unknown)} for {env_id!r} in the hyperparameter "
+                         "file")
+    total = int(hp["n_timesteps"] if timesteps is None else timesteps)
+    if total < 1:
+        raise ValueError(f"timesteps must be a positive integer, got {timesteps!r}")
+    n_envs = int(hp["n_envs"])
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    ckpt_dir = out / "checkpoints"
+
+    torch.set_num_threads(1)
+    env_kwargs = dict(env_kwargs or {})
+    env = make_env(env_id, n_envs, env_kwargs, risk_shaping, float(hp.get("gamma", 0.99)))
+    eval_env = make_env(env_id, min(n_eval_episodes, 8), env_kwargs)
+    eval_env.seed(seed + 1_000_000)
+    policy_kwargs = _policy_kwargs(hp.get("policy_kwargs"))
+    policy_kwargs.setdefault("features_extractor_class", ScaledObservation)
+    policy_kwargs.setdefault("features_extractor_kwargs",
+                             {"scale": observation_scale(_task_of(env))})
+    ppo_kwargs = {k: hp[k] for k in _PPO_KEYS if k in hp}
+    for k in ("learning_rate", "clip_range"):
+        if k in ppo_kwargs:
+            ppo_kwargs[k] = _schedule(k, ppo_kwargs[k])
+
+    resumed = _latest_checkpoint(ckpt_dir)
+    if resumed is not None:
+        model = PPO.load(resumed[0], env=env, device="cpu")
+        model.set_random_seed(seed + resumed[1])
+        start = model.num_timesteps
+    else:
+        model = PPO(hp.get("policy", "MlpPolicy"), env, seed=seed, device="cpu",
+                    policy_kwargs=policy_kwargs, verbose=verbose, **ppo_kwargs)
+        start = 0
+
+    config = {
+        "algo": "ppo", "env_id": env_id, "seed": seed, "timesteps": total,
+        "hyperparams": {k: v for k, v in hp.items()},
+        "resolved_policy_kwargs": repr(policy_kwargs),
+        "env_kwargs": {k: repr(v) for k, v in env_kwargs.items()},
+        "risk_shaping": None if not risk_shaping else {
+            k: (getattr(v, "__qualname__", repr(v)) if callable(v) else v)
+            for k, v in risk_shaping.items()},
+        "eval_freq": eval_freq, "n_eval_episodes": n_eval_episodes,
+        "checkpoint_freq": checkpoint_freq,
+        "resumed_from": None if resumed is None else str(resumed[0]),
+        "versions": {"offshore_gym": offshore_gym.__version__,
+                     "stable_baselines3": __import__("stable_baselines3").__version__,
+                     "torch": str(torch.__version__), "gymnasium": gymnasium.__version__,
+                     "numpy": np.__version__},
+    }
+    with open(out / "config.yml", "w") as fh:
+        yaml.safe_dump(config, fh, sort_keys=False)
+    (out / "seed.txt").write_text(f"{seed}\n")
+    call = (f"agents.ppo.train(env_id={env_id!r}, timesteps={total}, seed={seed}, "
+            f"out_dir={str(out)!r}, risk_shaping={config['risk_shaping']!r}, "
+            f"hyperparams={hyperparams!r}, env_kwargs={config['env_kwargs']!r})")
+    (out / "command.txt").write_text(shlex.join([sys.executable, *sys.argv]) + "\n" + call + "\n")
+
+    rows = _read_curve(out / "learning_curve.csv") if resumed is not None else []
+    rows = [r for r in rows if float(r["timesteps"]) <= start]
+    eval_cb = EvalCallback(eval_env, n_eval_episodes=n_eval_episodes,
+                           eval_freq=max(eval_freq // n_envs, 1), log_path=str(out),
+                           best_model_save_path=str(out), deterministic=True, verbose=0)
+    callbacks: list[BaseCallback] = [
+        CheckpointCallback(save_freq=max(checkpoint_freq // n_envs, 1), save_path=str(ckpt_dir),
+                           name_prefix="ppo"),
+        eval_cb,
+        _Curve(rows, eval_cb),
+    ]
+    if progress:
+        callbacks.append(_Progress(total, start))
+    remaining = total - start
+    try:
+        if remaining > 0:
+            with warnings.catch_warnings():
+                # the eval env is deliberately not shaped (it reports the task's return)
+                warnings.filterwarnings("ignore", "Training and eval env are not of the same type")
+                model.learn(total_timesteps=remaining, callback=CallbackList(callbacks),
+                            reset_num_timesteps=resumed is None)
+    finally:
+        model.save(out / "model.zip")
+        _write_curve(rows, out, f"PPO on {env_id}, seed {seed}")
+        env.close()
+        eval_env.close()
+    return model
+
+
+def _task_of(env: Any) -> Any:
+    """The offshore Task under VecMonitor -> SB3VecEnvAdapter -> (shaping) -> vector env."""
+    venv, seen = env, 0
+    while not hasattr(venv, "task") and seen < 10:
+        nxt = None
+        for attr in ("venv", "env", "vector_env"):
+            if hasattr(venv, attr):
+                nxt = getattr(venv, attr)
+                break
+        if nxt is None:
+            break
+        venv, seen = nxt, seen + 1
+    if not hasattr(venv, "task"):
+        raise TypeError(f"cannot find the offshore task under {type(env).__name__}")
+    return venv.task
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m agents.ppo``: train PPO from the command line."""
+    ap = argparse.ArgumentParser(prog="python -m agents.ppo", description=__doc__.split("\n")[0])
+    ap.add_argument("--env", default="OffshoreCrane-v0", help="environment id")
+    ap.add_argument("--timesteps", type=int, default=None, help="total timesteps")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", default="runs/ppo", help="output folder")
+    ap.add_argument("--sigma", type=float, default=None, help="noise level of the env")
+    ap.add_argument("--hyperparams", default=None,
+                    help="JSON overrides, e.g. '{\"n_envs\": 4}'")
+    ap.add_argument("--no-progress", action="store_true")
+    args = ap.parse_args(argv)
+    env_kwargs = {} if args.sigma is None else {"sigma": args.sigma}
+    hp = json.loads(args.hyperparams) if args.hyperparams else None
+    train(args.env, args.timesteps, args.seed, args.out, hyperparams=hp, env_kwargs=env_kwargs,
+          progress=not args.no_progress)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

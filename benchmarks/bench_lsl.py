@@ -1,0 +1,168 @@
+"""Accuracy vs cost of the Gaussian-mixture propagation against Monte Carlo.
+
+Part 1 (the crane at the operating point, small noise sigma = 0.0005, a Gaussian initial
+distribution at the static equilibrium): the L1 distance of the (X, alpha) marginal density
+at t = 3 wave periods to a 1e6-path Monte Carlo histogram, against wall time, for Monte
+Carlo with 1e3, 1e4, 1e5 paths and for the mixture with several split limits.
+
+Part 2: the L1 distance between the mixture's (X, X') marginal and the 1e6-path histogram
+at t = 1, 2, 3 wave periods, for the barge and for the crane, with wall times.
+
+L1 = sum over the bins of |p_a - p_b| times the bin area, on a 48 x 48 grid covering the
+reference sample's 0.05 %-99.95 % range (mass outside is counted).  Histograms are
+densities per bin; the mixture is averaged over 4 x 4 points per bin.  The noise floor
+of the reference is estimated from its two halves (L1 between two independent 5e5-path
+histograms, divided by 2: the error of one 1e6-path histogram against the exact density,
+for the Poisson-like bin noise that scales as N^-1/2).
+
+Monte Carlo step: the reference and the 1e3-1e5 path runs use stochastic Heun at
+dt = T_w / 256.  At the simulator's default T_w / 64 the mean trajectory itself is off by
+~2 cm after three periods (Heun is order 2 for the mean; the LSL's RK4 agrees with the
+deterministic RK4 orbit to 1e-8 m), which alone gives an L1 of ~0.1; one row shows it.
+
+Run: ``.venv/bin/python benchmarks/bench_lsl.py`` (about 2-3 minutes on 2 cores).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+
+import numpy as np
+
+from analysis.lsl import LSLOptions, propagate
+from analysis.mixture import GaussianMixture
+from offshore_gym import SIGMA_PRESETS, BargeParams, CraneParams, Simulator, WaveForcing
+from offshore_gym.models import equilibrium
+
+N_BINS = 48
+SUB = 4
+
+
+def _edges(samples: np.ndarray) -> list[np.ndarray]:
+    lo = np.quantile(samples, 0.0005, axis=0)
+    hi = np.quantile(samples, 0.9995, axis=0)
+    pad = 0.05 * (hi - lo)
+    return [np.linspace(lo[j] - pad[j], hi[j] + pad[j], N_BINS + 1) for j in range(2)]
+
+
+def _hist(samples: np.ndarray, edges: list[np.ndarray]) -> np.ndarray:
+    """Mass per bin (not density); the mass outside the grid is returned separately."""
+    h, _, _ = np.histogram2d(samples[:, 0], samples[:, 1], bins=edges)
+    return h / samples.shape[0]
+
+
+def _l1(mass_a: np.ndarray, mass_b: np.ndarray) -> float:
+    # both are masses per bin; the mass outside the grid counts as one more bin
+    out_a, out_b = 1.0 - mass_a.sum(), 1.0 - mass_b.sum()
+    return float(np.abs(mass_a - mass_b).sum() + abs(out_a - out_b))
+
+
+def _mixture_mass(mix: GaussianMixture, dims: tuple[int, int],
+                  edges: list[np.ndarray]) -> np.ndarray:
+    grids = []
+    for e in edges:
+        w = e[1] - e[0]
+        fine = e[0] + (np.arange(N_BINS * SUB) + 0.5) * w / SUB
+        grids.append(fine)
+    dens = mix.pdf_grid(list(dims), grids)
+    area = (edges[0][1] - edges[0][0]) * (edges[1][1] - edges[1][0])
+    return dens.reshape(N_BINS, SUB, N_BINS, SUB).mean(axis=(1, 3)) * area
+
+
+def _monte_carlo(params, forcing, mean, cov, n_paths, n_periods, cols, seed, dt=None):
+    """Sample the initial Gaussian, simulate, return the columns ``cols`` at each period."""
+    rng = np.random.default_rng(seed)
+    z0 = rng.multivariate_normal(mean, cov, size=n_paths)
+    sim = Simulator(params, forcing, dt=dt)
+    spp = sim.steps_per_period()
+    snaps = []
+    sim.run(z0, n_steps=spp * n_periods, record_every=spp, seed=rng, record=False,
+            callback=lambda t, z: snaps.append(z[:, cols].copy()))
+    return snaps  # index k: t = k wave periods
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n-ref", type=int, default=1_000_000, help="paths of the reference")
+    ap.add_argument("--seed", type=int, default=20261213)
+    ap.add_argument("--mc-steps", type=int, default=256, help="Monte Carlo steps per period")
+    args = ap.parse_args(argv)
+
+    forcing = WaveForcing(sigma=SIGMA_PRESETS["small"])
+    crane = CraneParams()
+    z_eq = equilibrium(crane, forcing.mean_force)
+    std = np.array([0.3, 0.02, 0.05, 0.01])  # m, rad, m/s, rad/s
+    cov = np.diag(std**2)
+    t_end = 3 * forcing.wave_period
+    dt_mc = forcing.wave_period / args.mc_steps
+    print(f"crane, sigma = {forcing.sigma} (eps = {forcing.epsilon:.4g} N s^1/2), initial "
+          f"N(z_eq, diag(std^2)), std = {std.tolist()}, z_eq = {np.round(z_eq, 4).tolist()}")
+
+    # --- reference -------------------------------------------------------------------------
+    t = time.perf_counter()
+    ref = _monte_carlo(crane, forcing, z_eq, cov, args.n_ref, 3, [0, 1, 2], args.seed, dt_mc)
+    t_ref = time.perf_counter() - t
+    ref_xa = ref[3][:, :2]
+    edges = _edges(ref_xa)
+    m_ref = _hist(ref_xa, edges)
+    half = args.n_ref // 2
+    floor = 0.5 * _l1(_hist(ref_xa[:half], edges), _hist(ref_xa[half:], edges))
+    print(f"reference: {args.n_ref} paths, dt = T_w/{args.mc_steps}, {t_ref:.2f} s; "
+          f"its own L1 error ~ {floor:.4f}")
+
+    print("\nPart 1: (X, alpha) marginal at t = 3 T_w, L1 vs the reference")
+    print(f"{'method':<34}{'L1':>9}{'wall [s]':>10}{'time / ref':>12}{'components':>12}")
+    for n, dt in ((1_000, dt_mc), (10_000, dt_mc), (100_000, dt_mc), (100_000, None)):
+        t = time.perf_counter()
+        snap = _monte_carlo(crane, forcing, z_eq, cov, n, 3, [0, 1], args.seed + n, dt)[3]
+        wall = time.perf_counter() - t
+        steps = args.mc_steps if dt is not None else 64
+        print(f"{'Monte Carlo ' + format(n, '.0e') + f' paths, T_w/{steps}':<34}"
+              f"{_l1(_hist(snap, edges), m_ref):9.4f}{wall:10.3f}{wall / t_ref:12.4f}{'':>12}")
+    init = GaussianMixture.single(z_eq, cov)
+    for limit, cap in ((math.inf, 1), (0.02, 64), (0.005, 64), (0.005, 16), (0.005, 128)):
+        opts = LSLOptions(split_limit=limit, max_components=cap)
+        t = time.perf_counter()
+        res = propagate(crane, forcing, init, 0.0, t_end, opts, record_every=64)
+        wall = time.perf_counter() - t
+        mix = res.mixtures[-1]
+        label = ("single Gaussian (no split)" if math.isinf(limit)
+                 else f"mixture, limit {limit}, cap {cap}")
+        print(f"{label:<34}{_l1(_mixture_mass(mix, (0, 1), edges), m_ref):9.4f}{wall:10.3f}"
+              f"{wall / t_ref:12.4f}{mix.n_components:12d}")
+
+    # --- part 2 ----------------------------------------------------------------------------
+    print("\nPart 2: (X, X') marginal, mixture (default options) vs the reference, L1")
+    barge = BargeParams()
+    zb = equilibrium(barge, forcing.mean_force)
+    std_b = np.array([0.3, 0.05])
+    t = time.perf_counter()
+    ref_b = _monte_carlo(barge, forcing, zb, np.diag(std_b**2), args.n_ref, 3, [0, 1],
+                         args.seed + 1, dt_mc)
+    t_ref_b = time.perf_counter() - t
+    print(f"{'model':<8}{'t/T_w':>6}{'L1':>9}{'ref floor':>11}{'components':>12}"
+          f"{'LSL wall [s]':>14}{'MC 1e6 wall [s]':>17}")
+    for name, params, mean, c0, snaps, t_mc, dims_ref in (
+        ("barge", barge, zb, np.diag(std_b**2), ref_b, t_ref_b, [0, 1]),
+        ("crane", crane, z_eq, cov, ref, t_ref, [0, 2]),
+    ):
+        t = time.perf_counter()
+        res = propagate(params, forcing, GaussianMixture.single(mean, c0), 0.0, t_end,
+                        LSLOptions(), record_every=64)
+        wall = time.perf_counter() - t
+        vel = 1 if name == "barge" else 2
+        for k in (1, 2, 3):
+            samp = snaps[k][:, dims_ref] if name == "crane" else snaps[k]
+            e = _edges(samp)
+            m = _hist(samp, e)
+            fl = 0.5 * _l1(_hist(samp[:half], e), _hist(samp[half:], e))
+            mix = res.mixtures[k]
+            l1 = _l1(_mixture_mass(mix, (0, vel), e), m)
+            print(f"{name:<8}{k:6d}{l1:9.4f}{fl:11.4f}{mix.n_components:12d}{wall:14.3f}"
+                  f"{t_mc:17.2f}")
+
+
+if __name__ == "__main__":
+    main()

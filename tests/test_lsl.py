@@ -1,0 +1,379 @@
+"""Tests of the Gaussian-mixture propagation (analysis.mixture, analysis.lsl)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import quad
+from scipy.linalg import expm, solve_continuous_lyapunov
+
+from analysis.lsl import (
+    LSLOptions,
+    cubature_rule,
+    gaussian_expectations,
+    lsl_risk,
+    moment_rates,
+    propagate,
+)
+from analysis.mixture import (
+    DEMARS_VARIANCE_RATIO,
+    GaussianMixture,
+    merge_costs,
+    merge_pair,
+    mode,
+    nearest_spd,
+    prune,
+    split_component,
+)
+from offshore_gym import BargeParams, CraneParams, WaveForcing
+from offshore_gym.models import equilibrium, jacobian
+
+NO_SPLIT = LSLOptions(split_limit=math.inf, merge=None)
+
+
+def _random_mixture(rng, k=4, n=4):
+    w = rng.random(k) + 0.1
+    mu = rng.normal(size=(k, n))
+    a = rng.normal(size=(k, n, n))
+    cov = a @ a.transpose(0, 2, 1) + 0.1 * np.eye(n)
+    return GaussianMixture(w / w.sum(), mu, cov)
+
+
+# --- closed-form expectations ------------------------------------------------------------------
+@pytest.mark.parametrize("m,s", [(0.0, 1.0), (0.7, 0.3), (-1.3, 2.0), (3.0, 0.5), (-0.2, 1e-3)])
+def test_closed_form_expectations_match_quadrature(m, s):
+    ex = gaussian_expectations(np.array([m]), np.array([s]))
+    pdf = lambda x: math.exp(-0.5 * ((x - m) / s) ** 2) / (s * math.sqrt(2 * math.pi))  # noqa: E731
+    pts = [0.0, m]
+    for key, g in [("x2", lambda x: x * x), ("x3", lambda x: x**3),
+                   ("x_abs_x", lambda x: x * abs(x)), ("abs_x", abs)]:
+        lo, hi = m - 12 * s, m + 12 * s
+        val = quad(lambda x, g=g: g(x) * pdf(x), lo, hi, points=[p for p in pts if lo < p < hi],
+                   epsabs=1e-13, epsrel=1e-12, limit=200)[0]
+        assert ex[key][0] == pytest.approx(val, rel=1e-9, abs=1e-12), key
+
+
+def test_closed_form_rates_match_high_order_cubature():
+    # barge with every nonlinearity on (c2 != 0, drag): closed form vs Gauss-Hermite order 24.
+    # The means sit > 6 standard deviations from the kinks of X|X| and |X'|X' at 0, where
+    # the integrands are smooth and Gauss-Hermite converges fast (across a kink it would
+    # converge only algebraically); the closed form near 0 is tested against quad above.
+    bp = dataclasses.replace(BargeParams(), c2=2.0e5, drag_coefficient=0.8)
+    mu = np.array([[2.0, -1.5], [-2.5, 1.8]])
+    cov = np.array([[[0.08, 0.02], [0.02, 0.05]], [[0.1, -0.01], [-0.01, 0.06]]])
+    a = moment_rates(bp, mu, cov, 1.0e5, 1.0e5, "closed_form")
+    rule = cubature_rule("gauss_hermite", 2, 24)
+    b = moment_rates(bp, mu, cov, 1.0e5, 1.0e5, "gauss_hermite", rule)
+    for x, y in zip(a, b, strict=True):
+        np.testing.assert_allclose(x, y, rtol=1e-6, atol=1e-9 * np.abs(y).max())
+
+
+def test_cubature_rules_integrate_gaussian_moments():
+    for kind in ("gauss_hermite", "unscented"):
+        x, w = cubature_rule(kind, 4, 3)
+        assert w.sum() == pytest.approx(1.0)
+        np.testing.assert_allclose(w @ x, 0.0, atol=1e-14)
+        np.testing.assert_allclose(np.einsum("q,qi,qj->ij", w, x, x), np.eye(4), atol=1e-13)
+        np.testing.assert_allclose(w @ x**4, 3.0, rtol=1e-13)
+
+
+# --- linear system: exact Gaussian ---------------------------------------------------------------
+def _linear_barge():
+    base = BargeParams()
+    zeta = 0.2  # heavier damping than the operating point so that t = 200 s is stationary
+    b_x = 2 * zeta * base.surge_mass * base.natural_frequency
+    return dataclasses.replace(base, c2=0.0, c3=0.0, drag_coefficient=0.0, radiation_damping=b_x)
+
+
+def _linear_exact(bp, forcing, eps, z0, p0, t0, t):
+    m = bp.surge_mass
+    a = np.array([[0.0, 1.0], [-bp.c1 / m, -bp.radiation_damping / m]])
+    om, amp = forcing.omega, forcing.wave_amplitude
+    # augmented state [X, X', cos(Omega t), sin(Omega t), 1]: the mean is exactly expm(M t) y0
+    big = np.zeros((5, 5))
+    big[:2, :2] = a
+    big[1, 2:] = [amp * forcing.k_r / m, amp * forcing.k_i / m, forcing.mean_force / m]
+    big[2, 3], big[3, 2] = -om, om
+    y = expm(big * (t - t0)) @ np.r_[z0, math.cos(om * t0), math.sin(om * t0), 1.0]
+    q = np.array([[0.0, 0.0], [0.0, (eps / m) ** 2]])
+    p_inf = solve_continuous_lyapunov(a, -q)
+    e = expm(a * (t - t0))
+    return y[:2], p_inf + e @ (p0 - p_inf) @ e.T, p_inf
+
+
+def test_linear_system_matches_exact_transient_and_lyapunov():
+    bp = _linear_barge()
+    forcing = WaveForcing(sigma=0.01)
+    eps = forcing.epsilon
+    z0, p0 = np.array([0.3, -0.1]), np.diag([0.04, 0.01])
+    t0 = 1.3
+    res = propagate(bp, forcing, GaussianMixture.single(z0, p0), t0, 16.0, LSLOptions(), eps=None)
+    assert res.stats["splits"] == 0 and res.mixtures[-1].n_components == 1
+    mu_x, p_x, _ = _linear_exact(bp, forcing, eps, z0, p0, t0, t0 + 16.0)
+    np.testing.assert_allclose(res.means()[-1], mu_x, rtol=1e-6, atol=1e-6 * np.abs(mu_x).max())
+    np.testing.assert_allclose(res.covariances()[-1], p_x, rtol=1e-6, atol=1e-6 * np.abs(p_x).max())
+    # stationary covariance: the continuous Lyapunov equation, and the closed forms of MODEL 6
+    res = propagate(bp, forcing, GaussianMixture.single(z0, p0), t0, 200.0, NO_SPLIT,
+                    record_every=10**6)
+    _, _, p_inf = _linear_exact(bp, forcing, eps, z0, p0, t0, t0 + 200.0)
+    np.testing.assert_allclose(res.covariances()[-1], p_inf, rtol=1e-6, atol=1e-6 * p_inf.max())
+    c, m = bp.radiation_damping, bp.surge_mass
+    assert p_inf[0, 0] == pytest.approx(eps**2 / (2 * c * bp.c1), rel=1e-12)
+    assert p_inf[1, 1] == pytest.approx(eps**2 / (2 * c * m), rel=1e-12)
+
+
+def test_linear_system_with_splitting_and_merging_keeps_exact_moments():
+    # moment-preserving splits and merges commute with linear dynamics: the mixture's mean
+    # and covariance stay the exact ones however many components it has
+    bp = _linear_barge()
+    forcing = WaveForcing(sigma=0.01)
+    z0, p0 = np.array([0.3, -0.1]), np.diag([0.04, 0.01])
+    opts = LSLOptions(split_limit=0.05, split_scales=(1.0, 0.2), max_components=12,
+                      merge_tol=1e-3, prune_weight=0.0)
+    res = propagate(bp, forcing, GaussianMixture.single(z0, p0), 0.0, 16.0, opts)
+    assert res.stats["splits"] > 5 and res.stats["merges"] > 0
+    assert res.mixtures[-1].n_components > 1
+    mu_x, p_x, _ = _linear_exact(bp, forcing, forcing.epsilon, z0, p0, 0.0, 16.0)
+    np.testing.assert_allclose(res.means()[-1], mu_x, rtol=1e-6, atol=1e-6 * np.abs(mu_x).max())
+    np.testing.assert_allclose(res.covariances()[-1], p_x, rtol=1e-6, atol=1e-6 * np.abs(p_x).max())
+
+
+def test_result_density_tools_on_a_single_gaussian():
+    bp = _linear_barge()
+    forcing = WaveForcing(sigma=0.01)
+    res = propagate(bp, forcing, GaussianMixture.single([0.3, -0.1], np.diag([0.04, 0.01])), 0.0,
+                    8.0, NO_SPLIT, record_every=8)
+    # the maximum of a Gaussian density is its mean
+    np.testing.assert_allclose(res.density_max_path([0, 1]), res.means(), atol=1e-9)
+    mu, sd = res.means(), np.sqrt(np.diagonal(res.covariances(), axis1=1, axis2=2))
+    x, v = (np.linspace((mu - 7 * sd)[:, j].min(), (mu + 7 * sd)[:, j].max(), 401) for j in (0, 1))
+    avg = res.average_density([0, 1], [x, v], 0.0, 8.0)
+    assert np.trapezoid(np.trapezoid(avg, v, axis=1), x) == pytest.approx(1.0, abs=1e-4)
+    manual = sum(m.pdf_grid([0, 1], [x, v]) for m in res.mixtures) / len(res.mixtures)
+    np.testing.assert_allclose(avg, manual, rtol=1e-12)
+    s = np.sqrt(res.covariances()[:, 0, 0])
+    m = res.means()[:, 0]
+    r2 = math.sqrt(2.0)
+    tail = 0.5 * np.array([math.erfc((0.5 + a) / b / r2) + math.erfc((0.5 - a) / b / r2)
+                           for a, b in zip(m, s, strict=True)])
+    np.testing.assert_allclose(res.tail_mass(0, 0.5), tail, rtol=1e-10)
+
+
+def test_crane_small_noise_stationary_covariance_is_the_linear_lyapunov_solution():
+    # small noise, no wave: the crane's moment equations at the linearization's P_inf are
+    # stationary up to the nonlinearity, relative O(sigma_X^2 / L^2) with L = sqrt(c1 / 3 c3)
+    # the length where the cubic stiffness equals the linear one (measured 6.4e-4 at
+    # sigma_X = 0.052 m, L = 2.1 m: (sigma_X / L)^2 = 6.1e-4)
+    cp = CraneParams()
+    forcing = WaveForcing(wave_amplitude=0.0)
+    eps = 1.0e4
+    z_eq = equilibrium(cp, 0.0)
+    a, b = jacobian(cp, z_eq)
+    p_inf = solve_continuous_lyapunov(a, -eps**2 * np.outer(b[:, 0], b[:, 0]))
+    for kind in ("gauss_hermite", "unscented"):
+        dmu, dp = moment_rates(cp, z_eq[None], p_inf[None], 0.0, eps, kind, cubature_rule(kind, 4))
+        assert np.abs(dmu).max() < 1e-12
+        nl = p_inf[0, 0] * 3.0 * cp.c3 / cp.c1
+        assert np.abs(dp[0]).max() < 1.5 * nl * np.abs(a @ p_inf).max()
+    res = propagate(cp, forcing, GaussianMixture.single(z_eq, p_inf), 0.0, 16.0, NO_SPLIT, eps=eps)
+    d = np.diag(res.covariances()[-1]) / np.diag(p_inf) - 1.0
+    assert np.all(np.abs(d) < 3.0 * nl), d
+
+
+def test_step_halving_changes_crane_moments_by_less_than_stated_tolerance():
+    # the documented accuracy of the default step T_w / 64 over three wave periods
+    cp, forcing = CraneParams(), WaveForcing(sigma=0.0005)
+    init = GaussianMixture.single([0.5, 0.0, 0.0, 0.0], np.diag([0.1, 0.01, 0.02, 0.005]) ** 2)
+    a = propagate(cp, forcing, init, 0.0, 24.0, NO_SPLIT, record_every=10**6)
+    b = propagate(cp, forcing, init, 0.0, 24.0, dataclasses.replace(NO_SPLIT, dt=8.0 / 128),
+                  record_every=10**6)
+    ma, mb = a.means()[-1], b.means()[-1]
+    pa, pb = a.covariances()[-1], b.covariances()[-1]
+    assert np.max(np.abs(ma - mb) / np.abs(mb)) < 1e-5
+    assert np.max(np.abs(np.diag(pa) - np.diag(pb)) / np.diag(pb)) < 3e-4
+
+
+# --- split / merge / prune ------------------------------------------------------------------------
+def test_moment_preserving_split_keeps_mean_and_covariance():
+    rng = np.random.default_rng(3)
+    mix = _random_mixture(rng)
+    scales = np.array([1.0, 0.1, 2.0, 0.5])
+    for k in range(mix.n_components):
+        s = split_component(mix, k, scales, "moment")
+        assert s.n_components == mix.n_components + 2
+        assert s.weights.sum() == pytest.approx(1.0, abs=1e-14)
+        np.testing.assert_allclose(s.mean(), mix.mean(), atol=1e-12)
+        np.testing.assert_allclose(s.covariance(), mix.covariance(), atol=1e-11)
+        assert np.all(np.linalg.eigvalsh(s.covs) > 0)
+        # the children are narrower along the split axis: their spread is half the parent's
+        lam_parent = mix.scaled_spread(scales)[0][k]
+        assert s.scaled_spread(scales)[0][-3:].min() < lam_parent
+
+
+def test_demars_split_keeps_mean_and_loses_the_documented_variance():
+    rng = np.random.default_rng(4)
+    mix = GaussianMixture.single(rng.normal(size=3), np.diag([4.0, 1.0, 0.25]))
+    s = split_component(mix, 0, None, "demars")
+    np.testing.assert_allclose(s.mean(), mix.mean(), atol=1e-12)
+    expected = mix.covariance().copy()
+    expected[0, 0] *= DEMARS_VARIANCE_RATIO  # lambda = 4 along e_0
+    np.testing.assert_allclose(s.covariance(), expected, atol=1e-9)
+    assert DEMARS_VARIANCE_RATIO == pytest.approx(0.954756, abs=1e-6)
+    assert s.weights.sum() == pytest.approx(1.0, abs=1e-9)
+
+
+def test_merge_preserves_pair_moments_and_costs_are_consistent():
+    rng = np.random.default_rng(5)
+    mix = _random_mixture(rng, k=5)
+    merged = merge_pair(mix, 1, 3)
+    assert merged.n_components == 4
+    np.testing.assert_allclose(merged.mean(), mix.mean(), atol=1e-12)
+    np.testing.assert_allclose(merged.covariance(), mix.covariance(), atol=1e-11)
+    pairs, cost = merge_costs(mix, "runnalls")
+    assert pairs.shape == (10, 2) and np.all(cost >= 0)
+    # merging the three children of a moment split gives back the parent exactly, with cost
+    # 1/2 w [ln|P| - ...] of the two outer children
+    single = GaussianMixture.single(np.zeros(2), np.diag([2.0, 1.0]))
+    s = split_component(single, 0)
+    back = merge_pair(merge_pair(s, 0, 1), 0, 1)
+    np.testing.assert_allclose(back.covs[0], single.covs[0], atol=1e-12)
+    np.testing.assert_allclose(back.means[0], 0.0, atol=1e-12)
+    # identical components cost nothing under both criteria
+    twin = GaussianMixture(np.array([0.5, 0.5]), np.zeros((2, 2)), np.stack([np.eye(2)] * 2))
+    assert merge_costs(twin, "runnalls")[1][0] == pytest.approx(0.0, abs=1e-14)
+    assert merge_costs(twin, "mahalanobis")[1][0] == pytest.approx(0.0, abs=1e-14)
+
+
+def test_prune_renormalizes_and_nearest_spd_repairs():
+    mix = GaussianMixture(np.array([0.5, 0.5 - 1e-9, 1e-9]), np.zeros((3, 1)), np.ones((3, 1, 1)))
+    p, n = prune(mix, 1e-6)
+    assert n == 1 and p.n_components == 2 and p.weights.sum() == pytest.approx(1.0, abs=1e-15)
+    bad = np.array([[[1.0, 2.0], [2.0, 1.0]], [[2.0, 0.0], [0.0, 1.0]]])
+    rep, mask = nearest_spd(bad, 1e-8)
+    assert mask.tolist() == [True, False]
+    assert np.all(np.linalg.eigvalsh(rep) > 0)
+    np.testing.assert_array_equal(rep[1], bad[1])
+
+
+# --- densities ------------------------------------------------------------------------------------
+def test_density_marginal_tail_mass_and_mode():
+    mix = GaussianMixture(np.array([0.3, 0.7]), np.array([[-1.0, 0.5], [1.5, -0.2]]),
+                          np.array([[[0.3, 0.1], [0.1, 0.2]], [[0.5, -0.2], [-0.2, 0.4]]]))
+    x = np.linspace(-6, 7, 521)
+    v = np.linspace(-5, 5, 401)
+    p2 = mix.pdf_grid([0, 1], [x, v])
+    assert np.trapezoid(np.trapezoid(p2, v, axis=1), x) == pytest.approx(1.0, abs=1e-6)
+    # the marginal is the integral of the joint density over the other coordinate
+    np.testing.assert_allclose(np.trapezoid(p2, v, axis=1), mix.pdf_grid([0], [x]), atol=1e-7)
+    # tail mass: exact normal tails vs quadrature of the marginal density
+    px = mix.marginal([0])
+    num = (quad(lambda t: px.pdf(np.array([t])), -np.inf, 0.3 - 1.2)[0]
+           + quad(lambda t: px.pdf(np.array([t])), 0.3 + 1.2, np.inf)[0])
+    assert mix.tail_mass(0, 1.2, center=0.3) == pytest.approx(num, rel=1e-9)
+    # mode: the grid maximum, refined
+    m = mode(mix)
+    i, j = np.unravel_index(np.argmax(p2), p2.shape)
+    assert abs(m[0] - x[i]) < 0.03 and abs(m[1] - v[j]) < 0.03
+    assert mix.pdf(m) >= p2.max()
+
+
+# --- nonlinear oracle: hardening Duffing under white noise ---------------------------------------
+@pytest.mark.slow
+def test_duffing_mixture_closer_to_fokker_planck_than_single_gaussian():
+    # m X'' + c X' + k X + k3 X^3 = eps xi, m = k = 1, c = 0.2, eps^2 = 2 c k (sigma_0 = 1),
+    # k3 sigma_0^2 / k = 1.  Exact: p(X) ~ exp(-(2c/eps^2) (X^2/2 + k3 X^4/4)).
+    bp = BargeParams(mass=1.0, added_mass=0.0, c1=1.0, c2=0.0, c3=1.0, drag_coefficient=0.0,
+                     radiation_damping=0.2)
+    forcing = WaveForcing(wave_amplitude=0.0, wave_period=math.pi)
+    eps = math.sqrt(0.4)
+    g = lambda x: math.exp(-(0.5 * x * x + 0.25 * x**4))  # noqa: E731
+    exact = quad(lambda x: x * x * g(x), -np.inf, np.inf)[0] / quad(g, -np.inf, np.inf)[0]
+    init = GaussianMixture.single([0.0, 0.0], np.diag([0.01, 0.01]))
+    single = propagate(bp, forcing, init, 0.0, 70.0, dataclasses.replace(NO_SPLIT, dt=0.1),
+                       eps=eps, record_every=10**6)
+    var_single = single.covariances()[-1][0, 0]
+    # equivalent linearization: sigma^2 = (sqrt(1 + 12 kappa) - 1) / (6 kappa)
+    assert var_single == pytest.approx((math.sqrt(13.0) - 1.0) / 6.0, rel=1e-5)
+    err_single = abs(var_single - exact) / exact
+    assert var_single < exact and err_single == pytest.approx(0.072, abs=0.002)
+    opts = LSLOptions(dt=0.1, split_limit=0.5, split_scales=(1.0, 1.0), max_components=8)
+    mixed = propagate(bp, forcing, init, 0.0, 40.0, opts, eps=eps, record_every=4)
+    sel = mixed.times >= 20.0  # stationary part, averaged over the split/merge fluctuations
+    var_mix = mixed.covariances()[sel, 0, 0].mean()
+    err_mix = abs(var_mix - exact) / exact
+    # measured: exact 0.4679, single Gaussian 0.4343 (-7.2 %), mixture ~0.453 (-3 %)
+    assert err_mix < 0.6 * err_single, (exact, var_single, var_mix)
+    assert mixed.stats["splits"] > 0 and mixed.stats["merges"] > 0
+
+
+# --- the risk kernel ------------------------------------------------------------------------
+@pytest.mark.parametrize("model", ["barge", "crane"])
+def test_lsl_risk_kernel_matches_numpy_propagation(model):
+    if model == "barge":
+        params = dataclasses.replace(BargeParams(), c2=1e5, drag_coefficient=0.5)
+        z0, std, kind, thr = np.array([0.5, 0.1]), np.array([0.2, 0.05]), "closed_form", {0: 1.5}
+    else:
+        params = CraneParams()
+        z0, std = np.array([0.5, 0.02, 0.0, 0.0]), np.array([0.1, 0.01, 0.02, 0.005])
+        kind = "unscented"
+        thr = {1: 0.05, 0: (1.0, 0.5)}
+    forcing = WaveForcing(sigma=0.01)
+    u = np.array([2.0e5, 3.0e4])  # thruster and tagline forces, N
+    path = lsl_risk(params, forcing, z0, 2.0, 8.0, thr, cov0=std, expectation=kind, u=u,
+                    reduce="path")
+    res = propagate(params, forcing, GaussianMixture.single(z0, np.diag(std**2)), 2.0, 8.0,
+                    dataclasses.replace(NO_SPLIT, expectation=kind), u=u)
+    for col, (d, val) in enumerate(thr.items()):
+        lim, c = (val, 0.0) if isinstance(val, float) else val
+        np.testing.assert_allclose(path[:, col], res.tail_mass(d, lim, c), rtol=1e-9, atol=1e-14)
+    assert lsl_risk(params, forcing, z0, 2.0, 8.0, thr, cov0=std, expectation=kind, u=u)[0] == \
+        pytest.approx(path[:, 0].max())
+
+
+def test_lsl_risk_linear_gaussian_tail_is_exact():
+    bp = _linear_barge()
+    forcing = WaveForcing(sigma=0.01)
+    z0 = np.array([0.2, 0.0])
+    out = lsl_risk(bp, forcing, z0, 0.0, 16.0, {0: 0.25}, reduce="final")
+    mu, p, _ = _linear_exact(bp, forcing, forcing.epsilon, z0, np.zeros((2, 2)), 0.0, 16.0)
+    s = math.sqrt(p[0, 0])
+    expected = 0.5 * (math.erfc((0.25 + mu[0]) / s / math.sqrt(2))
+                      + math.erfc((0.25 - mu[0]) / s / math.sqrt(2)))
+    assert out[0] == pytest.approx(expected, rel=1e-5)
+
+
+# --- bad input ------------------------------------------------------------------------------
+def test_bad_input_raises_typed_errors():
+    with pytest.raises(ValueError, match="split_limit"):
+        LSLOptions(split_limit=-1.0)
+    with pytest.raises(ValueError, match="expectation"):
+        LSLOptions(expectation="magic")
+    with pytest.raises(ValueError, match="max_components"):
+        LSLOptions(max_components=0)
+    with pytest.raises(ValueError, match="weights"):
+        GaussianMixture(np.array([0.5, 0.6]), np.zeros((2, 1)), np.ones((2, 1, 1)))
+    init = GaussianMixture.single([0.0, 0.0], np.eye(2))
+    with pytest.raises(ValueError, match="noise"):
+        propagate(BargeParams(), WaveForcing(noise="filtered", sigma=0.01), init, 0.0, 1.0)
+    with pytest.raises(ValueError, match="eps"):
+        propagate(BargeParams(), WaveForcing(), init, 0.0, 1.0, eps=-1.0)
+    with pytest.raises(ValueError, match="horizon"):
+        propagate(BargeParams(), WaveForcing(), init, 0.0, 0.0)
+    with pytest.raises(ValueError, match="dimension"):
+        propagate(CraneParams(), WaveForcing(), init, 0.0, 1.0)
+    with pytest.raises(TypeError, match="options"):
+        propagate(BargeParams(), WaveForcing(), init, 0.0, 1.0, options={"dt": 1.0})
+    with pytest.raises(ValueError, match="closed_form"):
+        propagate(CraneParams(), WaveForcing(), GaussianMixture.single(np.zeros(4), np.eye(4)),
+                  0.0, 1.0, LSLOptions(expectation="closed_form"))
+    with pytest.raises(ValueError, match="coordinate"):
+        lsl_risk(BargeParams(), WaveForcing(), np.zeros(2), 0.0, 1.0, {5: 1.0})
+    with pytest.raises(ValueError, match="z0"):
+        lsl_risk(BargeParams(), WaveForcing(), np.zeros(3), 0.0, 1.0, {0: 1.0})
+    with pytest.raises(ValueError, match="u must"):
+        lsl_risk(BargeParams(), WaveForcing(), np.zeros(2), 0.0, 1.0, {0: 1.0}, u=[1.0])
+    with pytest.raises(ValueError, match="reduce"):
+        lsl_risk(BargeParams(), WaveForcing(), np.zeros(2), 0.0, 1.0, {0: 1.0}, reduce="mean")
