@@ -368,7 +368,10 @@ PARAMS = Subcommand(_params_add_parser, _params_run, _params_text)
 
 # --- the registry and main ---------------------------------------------------------------------
 #: Subcommands in --help order: objects, or "module" / "module:attribute" import paths.
-SUBCOMMANDS: list[Any] = [PARAMS, "offshore_gym.cli_simulate"]
+SUBCOMMANDS: list[Any] = [PARAMS, "offshore_gym.cli_simulate", "analysis.cli_attractors",
+                          "analysis.cli_mc"]
+SUBCOMMANDS += ["analysis.cli_scales", "analysis.cli_lsl"]  # multiple scales, LSL
+SUBCOMMANDS += ["agents.cli_train", "agents.cli_benchmark"]  # controllers
 
 
 def _load(spec: Any) -> Any:

@@ -42,7 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit, prange
 
-from .models import CRANE, barge_accel, crane_accel
+from .models import barge_accel, crane_accel
 from .rng import normal_draw
 
 __all__ = ["Scheme", "SCHEMES", "EM", "HEUN", "RK4", "W_SIZE"]

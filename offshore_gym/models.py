@@ -127,7 +127,8 @@ def _rhs_batch(z, force, u, p, out):
     crane = p[P_MODEL] == CRANE
     for i in range(z.shape[0]):
         if crane:
-            xdd, add = crane_accel(z[i, 0], z[i, 1], z[i, 2], z[i, 3], force[i] + u[i, 0], u[i, 1], p)
+            f = force[i] + u[i, 0]
+            xdd, add = crane_accel(z[i, 0], z[i, 1], z[i, 2], z[i, 3], f, u[i, 1], p)
             out[i, 0], out[i, 1], out[i, 2], out[i, 3] = z[i, 2], z[i, 3], xdd, add
         else:
             out[i, 0] = z[i, 1]

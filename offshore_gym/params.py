@@ -135,8 +135,11 @@ def validate_fields(obj: Any, positive: tuple[str, ...], nonnegative: tuple[str,
     for f in dataclasses.fields(obj):
         value = getattr(obj, f.name)
         if f.type in ("float", float):
-            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-                raise TypeError(f"{type(obj).__name__}.{f.name} must be a real number, got {value!r}")
+            real = isinstance(value, (int, float, np.floating, np.integer))
+            if isinstance(value, bool) or not real:
+                raise TypeError(
+                    f"{type(obj).__name__}.{f.name} must be a real number, got {value!r}"
+                )
             value = float(value)
             object.__setattr__(obj, f.name, value)
             if not math.isfinite(value):

@@ -16,7 +16,15 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, uint64
 
-__all__ = ["key_from_seed", "normal", "normal_draw", "uniform53", "uniforms", "path_stream", "path_streams"]
+__all__ = [
+    "key_from_seed",
+    "normal",
+    "normal_draw",
+    "uniform53",
+    "uniforms",
+    "path_stream",
+    "path_streams",
+]
 
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _M1 = np.uint64(0xBF58476D1CE4E5B9)

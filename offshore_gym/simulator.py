@@ -217,7 +217,9 @@ class Simulator:
                 )
             z0 = np.broadcast_to(z0, (n_paths, z0.shape[0]))
         if z0.ndim != 2 or z0.shape[1] not in (self.n_mech, self.n_states):
-            raise ValueError(f"z0 must have shape ({self.n_mech},) or (N, {self.n_mech}), got {z0.shape}")
+            raise ValueError(
+                f"z0 must have shape ({self.n_mech},) or (N, {self.n_mech}), got {z0.shape}"
+            )
         if n_paths is not None and z0.shape[0] != n_paths:
             raise ValueError(f"z0 has {z0.shape[0]} rows but n_paths={n_paths}")
         if not np.all(np.isfinite(z0)):
@@ -263,7 +265,9 @@ class Simulator:
         no copy of the last state, for the lowest overhead, and reports only the interval).
         """
         n_steps = _nonneg_int("n_steps", n_steps)
-        record_every = n_steps if record_every is None else _nonneg_int("record_every", record_every)
+        if record_every is None:
+            record_every = n_steps
+        record_every = _nonneg_int("record_every", record_every)
         if record_every == 0 and n_steps > 0:
             raise ValueError("record_every must be positive")
         key = key_from_seed(seed)
