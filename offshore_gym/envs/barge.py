@@ -62,7 +62,9 @@ class OffshoreBargeEnv(OffshoreEnv):
 
     [X_eq, 0] + N(0, diag([0.5 m, 0.12 m/s]^2)) from ``self.np_random`` (0.1 x the
     reference scales x_crit, x_crit w_s), or ``reset(options={"state": [X, X']})``
-    exactly.  Sea clock and noise stream as in
+    exactly, or ``reset(options={"attractor": "P2a"})`` on a periodic attractor of the
+    undisturbed system at the wave phase of the reset (as the crane).  Sea clock and noise
+    stream as in
     :class:`~offshore_gym.envs.OffshoreCraneEnv`: t = 0 after a seeded reset, otherwise
     the sea runs on one control interval past the previous episode.
 

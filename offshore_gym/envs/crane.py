@@ -72,7 +72,11 @@ class OffshoreCraneEnv(OffshoreEnv):
     z_eq + N(0, diag(s^2)) drawn from ``self.np_random``, z_eq = [X_eq, 0, 0, 0],
     s = 0.1 x [x_crit, alpha_crit, x_crit w_s, alpha_crit w_p] = [0.5 m, 0.01 rad,
     0.12 m/s, 0.007 rad/s].  ``reset(options={"state": z})`` starts from z = [X, alpha,
-    X', alpha'] exactly (shape (4,), finite; else ValueError).  The sea clock: a reset
+    X', alpha'] exactly (shape (4,), finite; else ValueError);
+    ``reset(options={"attractor": "P3"})`` on a periodic attractor of the undisturbed
+    system (names: ``env.task.attractors()``; ``"attractor_point": j`` picks the
+    stroboscopic point), carried by the deterministic flow to the wave phase of the reset
+    (``offshore_gym.envs._base``).  The sea clock: a reset
     with a seed starts at t = 0; a reset without a seed lets the sea run on, starting one
     control interval after the previous episode (so the wave phase varies between
     episodes).  The noise of the episode is a counter-based stream keyed by a draw from
