@@ -384,7 +384,6 @@ def test_jump_statistics_on_the_barge_are_consistent() -> None:
     assert json.loads(json.dumps(d)) == d  # JSON-ready: plain floats, ints and lists
 
 
-@pytest.mark.slow
 def test_results_do_not_depend_on_the_thread_count() -> None:
     orbits = _barge_orbits()
     sim = Simulator(BargeParams(), WaveForcing(sigma=0.01))
