@@ -69,13 +69,20 @@ def resolve_risk(risk: RiskFunction | str, env: Any = None) -> RiskFunction:
     """A risk function from a callable or a name.
 
     ``"lsl"`` is :class:`LSLRisk` of ``env`` (the Gaussian-moment estimator
-    ``analysis.lsl.lsl_risk`` with its defaults).
+    ``analysis.lsl.lsl_risk`` with its defaults).  ``"table"`` is the precomputed Monte Carlo
+    table :class:`analysis.risk.RiskTable` shipped for the default OffshoreCrane-v0
+    (``agents/policies/risk_table_crane.npz``: P(|alpha| > alpha_crit or |X - X_eq| >
+    x_crit within T_w / 4, uncontrolled), checked against ``env``'s configuration.
     """
     if isinstance(risk, str):
-        if risk != "lsl":
-            raise ValueError(f"risk must be a callable or 'lsl', got {risk!r}")
+        if risk not in ("lsl", "table"):
+            raise ValueError(f"risk must be a callable or 'lsl' (or 'table'), got {risk!r}")
         if env is None:
-            raise ValueError("risk='lsl' needs the environment (its params, forcing, limits)")
+            raise ValueError(f"risk={risk!r} needs the environment (its params, forcing, limits)")
+        if risk == "table":
+            from analysis.risk import RiskTable
+
+            return RiskTable.for_env(env)
         return LSLRisk(env)
     if not callable(risk):
         raise TypeError(f"risk must be callable (obs -> probability), got {type(risk).__name__}")
@@ -173,7 +180,7 @@ class RiskShaping(gymnasium.Wrapper):
     Parameters
     ----------
     env : gymnasium.Env
-    risk : callable or "lsl"
+    risk : callable, "lsl" or "table"
         risk(obs (N, obs_dim)) -> probabilities (N,); called with a batch of one.  "lsl":
         :class:`LSLRisk` of this env.
     kappa : float
@@ -324,4 +331,4 @@ def _native(venv: Any) -> Any:
         venv = getattr(venv, "venv", None)
         if venv is None:
             break
-    raise TypeError("risk='lsl' needs an offshore env under the SB3 VecEnv")
+    raise TypeError("risk='lsl' or 'table' needs an offshore env under the SB3 VecEnv")

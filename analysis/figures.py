@@ -47,7 +47,7 @@ def _overlay(ax, attractors: Sequence[object] | None, coords: tuple[int, int]) -
     for a in attractors:
         orbit = getattr(a, "orbit", None)
         if orbit is not None and np.ndim(orbit) == 2:
-            ax.plot(orbit[:, coords[0]], orbit[:, coords[1]], lw=0.6, color="w", alpha=0.8)
+            ax.plot(orbit[:, coords[0]], orbit[:, coords[1]], lw=0.6, color="0.15", alpha=0.7)
         pts = np.asarray(a.points)
         ax.plot(pts[:, coords[0]], pts[:, coords[1]], "o", ms=4, mfc="none", mec="r")
         ax.annotate(a.name, (pts[0, coords[0]], pts[0, coords[1]]), color="r", fontsize=8,
