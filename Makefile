@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 OUT ?= out
 
-.PHONY: demo test lint bench clean
+.PHONY: demo demo-simulate test lint bench clean clean-cache
 
 $(STAMP): pyproject.toml
 	python3 -m venv $(VENV)
@@ -13,7 +13,12 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet -e ".[dev,bench]"
 	touch $(STAMP)
 
+# the controller benchmark with the shipped policies (< 3 min on 2 cores): ranked table on
+# stdout, report folder (results.json, report.md, figures) in $(OUT)/benchmark
 demo: $(STAMP)
+	$(VENV)/bin/offshore-gym benchmark --quick --out $(OUT)/benchmark
+
+demo-simulate: $(STAMP)
 	$(VENV)/bin/offshore-gym simulate --model crane --sigma small --paths 20000 --periods 50 --seed 1 --out $(OUT)/demo
 
 test: $(STAMP)
@@ -27,3 +32,8 @@ bench: $(STAMP)
 
 clean:
 	rm -rf $(VENV) $(OUT)
+
+# numba keys its disk cache by each kernel's own file: after editing rng.py or models.py
+# (inlined into the integrators) drop the cached machine code
+clean-cache:
+	find offshore_gym analysis agents -name '*.nbi' -delete -o -name '*.nbc' -delete

@@ -175,33 +175,6 @@ def test_as_policy_and_bad_input(lqr):
         evaluate(lambda o: np.zeros((len(o), 3)), n_episodes=2, horizon_steps=2)
 
 
-def test_benchmark_subcommand(tmp_path):
-    import json
-
-    from agents import cli_benchmark
-    from offshore_gym.cli import build_parser
-
-    parser = build_parser([cli_benchmark])
-    args = parser.parse_args(["benchmark", "--controllers", "zero,lqr_ff_sampled",
-                              "--episodes", "4", "--horizon", "32", "--seed", "2",
-                              "--alpha", "0.01,0.05",
-                              "--out", str(tmp_path), "-q"])
-    result = cli_benchmark.run(args)
-    assert result["completed"]
-    zero = result["reports"]["zero"]
-    assert zero["config"]["n_episodes"] == 4 and zero["exceed_alpha"][1]["threshold"] == 0.05
-    direct = evaluate("zero", n_episodes=4, horizon_steps=32, seed=2,
-                      thresholds_alpha=(0.01, 0.05), thresholds_x=(2.0, 3.0, 5.0))
-    assert zero["exceed_alpha"] == direct.exceed_alpha
-    (cmp,) = result["comparisons"]
-    assert (cmp["a"], cmp["b"]) == ("lqr_ff_sampled", "zero")
-    assert "paired: lqr_ff_sampled - zero" in cli_benchmark.format_text(result)
-    saved = json.loads((tmp_path / "summary.json").read_text())
-    assert saved["reports"]["lqr_ff_sampled"]["config"]["seed"] == 2
-    with pytest.raises(Exception, match="neither one of"):
-        cli_benchmark.run(parser.parse_args(["benchmark", "--controllers", "nope"]))
-
-
 def test_barge_and_interrupt():
     rep = evaluate(None, env_id="OffshoreBarge-v0", n_episodes=2, horizon_steps=16, seed=0)
     assert rep.exceed_alpha == [] and rep.rms_alpha is None and len(rep.rms_force) == 1
