@@ -158,7 +158,8 @@ def advance_barge(z, t_start, k0, n_steps, dt, p, w, scheme, streams, u, jfreq, 
     :func:`offshore_gym.rng.path_streams`).  ``u`` holds
     the thrust per path in column 0, or one row for all.  ``maxabs`` (N, 2), if it has
     rows, receives the running maximum of |X| and |X'|.  ``bad[i]`` is set to 1 when path
-    i is not finite at the end of the call, else 0.
+    i is not finite at the end of the call, else 0; the call returns the number of such
+    paths.
     """
     noise = int(w[W_NOISE])
     filt = noise == NOISE_FILTERED
@@ -171,6 +172,7 @@ def advance_barge(z, t_start, k0, n_steps, dt, p, w, scheme, streams, u, jfreq, 
     h, hh = dt, 0.5 * dt
     n_paths = z.shape[0]
     n_blocks = (n_paths + BLOCK - 1) // BLOCK
+    n_bad = 0
     for blk in prange(n_blocks):
         lo = blk * BLOCK
         nb = min(BLOCK, n_paths - lo)
@@ -230,6 +232,8 @@ def advance_barge(z, t_start, k0, n_steps, dt, p, w, scheme, streams, u, jfreq, 
             if track:
                 maxabs[i, 0], maxabs[i, 1] = st[4 * BLOCK + b], st[5 * BLOCK + b]
             bad[i] = 0 if (np.isfinite(x) and np.isfinite(v)) else 1
+            n_bad += bad[i]
+    return n_bad
 
 
 @njit(cache=True, parallel=True)
@@ -248,6 +252,7 @@ def advance_crane(z, t_start, k0, n_steps, dt, p, w, scheme, streams, u, jfreq, 
     h, hh, c6 = dt, 0.5 * dt, dt / 6.0
     n_paths = z.shape[0]
     n_blocks = (n_paths + BLOCK - 1) // BLOCK
+    n_bad = 0
     for blk in prange(n_blocks):
         lo = blk * BLOCK
         nb = min(BLOCK, n_paths - lo)
@@ -318,3 +323,5 @@ def advance_crane(z, t_start, k0, n_steps, dt, p, w, scheme, streams, u, jfreq, 
             if filt:
                 z[i, 4], z[i, 5] = st[4, b], st[5, b]
             bad[i] = 0 if finite else 1
+            n_bad += bad[i]
+    return n_bad

@@ -325,9 +325,10 @@ class Simulator:
         :class:`NonFiniteStateError` naming the first non-finite path, its time and state.
         """
         track = _NO_TRACK[self.n_mech] if max_abs is None else max_abs
-        self._advance(z, t_start, step0, n_steps, self.dt, self._p, self._w, self.scheme.code,
-                      streams, u, self._jfreq, self._jamp, phases, track, bad)
-        if bad.any():
+        n_bad = self._advance(z, t_start, step0, n_steps, self.dt, self._p, self._w,
+                              self.scheme.code, streams, u, self._jfreq, self._jamp, phases,
+                              track, bad)
+        if n_bad:
             i = int(np.argmax(bad))
             t = t_start + (step0 + n_steps) * self.dt
             raise NonFiniteStateError(
