@@ -285,10 +285,11 @@ class Simulator:
         yield t_start + step0 * self.dt, z
         while k < n_steps:
             m = min(record_every, n_steps - k)
-            self._advance(z, t_start, step0 + k, m, self.dt, self._p, self._w, self.scheme.code,
-                          streams, ctrl, self._jfreq, self._jamp, phases, track, bad)
+            n_bad = self._advance(z, t_start, step0 + k, m, self.dt, self._p, self._w,
+                                  self.scheme.code, streams, ctrl, self._jfreq, self._jamp,
+                                  phases, track, bad)
             k += m
-            if np.any(bad):
+            if n_bad:
                 i = int(np.argmax(bad))
                 t_lo = t_start + (step0 + k - m) * self.dt
                 raise NonFiniteStateError(
