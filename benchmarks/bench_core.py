@@ -10,7 +10,8 @@ machine where the absolute rates do not.  Sections:
 1. Kernels (path-steps/s, white noise): the split kernels (serial/parallel builds picked
    by work) against the old kernel kept in ``tests/core/_reference_kernels.py`` (bitwise
    the same results), for the barge and the crane, Euler-Maruyama, Heun and RK4; and the
-   JONSWAP sea against white noise at equal steps.
+   JONSWAP sea against white noise at equal steps.  Targets (issue 16): barge Heun
+   >= 2 x old, RK4 >= 2.5 x old, crane >= 1.5 x old; JONSWAP <= 2 x the cost of white.
 2. Peers on the barge Heun step: a small C reference written here (scalar xoshiro256+ and
    Box-Muller normals, paths in the inner loop, ``gcc -O3 -march=native -fopenmp``, built
    into a temporary folder when gcc is present, called through ctypes), a naive numba
@@ -20,7 +21,8 @@ machine where the absolute rates do not.  Sections:
    thread and with a competing CPU-bound process (started and stopped by the benchmark).
    Target: loaded <= 1.5 x idle single-thread time for every size.
 4. Vector environments (``gym.make_vec("OffshoreCrane-v0", num_envs=...)``) at 64 and 1024
-   envs, idle and loaded.  Target >= 0.8 M env-steps/s.
+   envs, idle and loaded.  Target >= 0.8 M env-steps/s under the competing process, at
+   both sizes.
 5. Section 1's old/new ratios again under the competing process.
 
 Timings take the best of ``repeats`` runs after a warm-up call (compilation excluded).
@@ -436,15 +438,23 @@ def fmt(x: float) -> str:
     return f"{x:.3g}"
 
 
+#: new / old kernel ratios issue 16 asks for (white noise, every thread)
+OLD_RATIO_TARGETS = {("barge", "heun"): 2.0, ("barge", "rk4"): 2.5,
+                     ("crane", "euler_maruyama"): 1.5, ("crane", "heun"): 1.5,
+                     ("crane", "rk4"): 1.5}
+
+
 def print_report(r: dict) -> None:
     print(f"offshore-gym core benchmark ({r['machine']})")
     print("\n1. kernels, path-steps/s: new (split) vs old (tests/core/_reference_kernels.py)")
     for k in r["kernels"]:
         if k["noise"] == "white":
+            target = OLD_RATIO_TARGETS.get((k["model"], k["scheme"]))
+            goal = f"  (target >= {target})" if target else ""
             print(f"  {k['model']:5} {k['scheme']:14} new {fmt(k['new']):>8}  old "
                   f"{fmt(k['old']):>8}  x{k['ratio_old']:.2f}   1 thread: new "
                   f"{fmt(k['new_1_thread']):>8} old {fmt(k['old_1_thread']):>8} "
-                  f"x{k['ratio_old_1_thread']:.2f}")
+                  f"x{k['ratio_old_1_thread']:.2f}{goal}")
         else:
             print(f"  {k['model']:5} {k['scheme']:14} JONSWAP ({k['harmonics']} harmonics) "
                   f"new {fmt(k['new']):>8} old {fmt(k['old']):>8} x{k['ratio_old']:.1f}; "
@@ -477,7 +487,8 @@ def print_report(r: dict) -> None:
                   f"{c['serial_s'] * 1e6:8.1f} us, parallel {c['parallel_s'] * 1e6:8.1f} us, "
                   f"x{c['speedup']:.2f}")
     if r.get("vector_envs"):
-        print("\n4. OffshoreCrane-v0 vector env, env-steps/s: idle | loaded (target >= 0.8 M)")
+        print("\n4. OffshoreCrane-v0 vector env, env-steps/s: idle | loaded (target: loaded "
+              ">= 0.8 M at 64 and at 1024 envs)")
         for v in r["vector_envs"]:
             if "error" in v:
                 print(f"  num_envs={v['num_envs']}: {v['error']}")

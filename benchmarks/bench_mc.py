@@ -13,8 +13,9 @@ a single wall time says little, so the cases are then timed again on a shorter h
 alternating within each of ``--repeats`` rounds, and the minimum per case is reported (as
 ``timeit`` does): the overhead figure to quote is that ratio.
 
-Targets (issue 3): <= 30 s and <= 1 GB on 2 cores; statistics overhead <= 25 %.  The
-machine may be shared: the load average is printed beside the timings.
+Targets: wall <= 20 s (issue 16; issue 3 asked <= 30 s) and <= 1 GB on 2 cores; statistics
+overhead <= 25 %.  The machine may be shared: the load average is printed beside the
+timings.
 
     .venv/bin/python benchmarks/bench_mc.py [--paths 100000] [--periods 200] [--json out.json]
 """
@@ -210,7 +211,7 @@ def main() -> None:
             over = 100 * (best[case] / best["plain"] - 1)
             print(f"    {name:53s} {best[case]:7.2f} s  (x{scale:g} = {scale * best[case]:6.1f} s "
                   f"for {a.periods} periods)  overhead {over:5.1f} %")
-    print("  targets: wall <= 30 s, peak RSS <= 1024 MB, statistics overhead <= 25 %")
+    print("  targets: wall <= 20 s, peak RSS <= 1024 MB, statistics overhead <= 25 %")
     print(f"  {json.dumps(out['stats']['summary'])}")
     if a.json:
         a.json.write_text(json.dumps(out, indent=1))

@@ -14,8 +14,14 @@ an autoreset, because the sea clock is shared the same way (see ``_base``).
 
 Autoreset is NEXT_STEP (``metadata["autoreset_mode"]``): the step after a sub-environment
 terminates or is truncated returns its reset observation, reward 0 and
-terminated = truncated = False, and ignores its action.  ``max_episode_steps`` (filled in
-by ``make_vec`` from the registration) truncates each sub-environment's episodes.
+terminated = truncated = False, and ignores its action.
+
+Time limit: ``max_episode_steps`` truncates each sub-environment's episodes.  ``make_vec``
+passes the registration's value; a vector env constructed directly
+(``OffshoreCraneVectorEnv(num_envs=8)``) carries the registered limit of the base ids,
+:data:`offshore_gym.EPISODE_STEPS` (800 control intervals), as well.  ``None`` means no
+time limit.  The env does the truncating itself: do not wrap it in another time limit
+(the stable-baselines3 adapter reads ``truncated`` and adds none).
 
 Info: a dict of arrays over the sub-environments with the keys of the single env
 ("cost", "exceed_x", "exceed_alpha", "wave_phase", "time", "state" (N, n_mech, the user
@@ -63,6 +69,16 @@ _INFO_KEYS = ("cost", "exceed_x", "exceed_alpha", "wave_phase", "time", "state",
               "termination", "failure")
 
 
+class _Registered:
+    """The default of ``max_episode_steps``: the registered limit, EPISODE_STEPS."""
+
+    def __repr__(self) -> str:
+        return "offshore_gym.EPISODE_STEPS"
+
+
+REGISTERED = _Registered()
+
+
 class _OffshoreVectorEnv(RendererOwner, VectorEnv):
     metadata: dict[str, Any] = {
         "render_modes": ["rgb_array"],
@@ -71,12 +87,20 @@ class _OffshoreVectorEnv(RendererOwner, VectorEnv):
     }
     spec_model: ModelSpec  # set by the subclass (CRANE or BARGE)
 
-    def __init__(self, num_envs: int = 1, max_episode_steps: int | None = None,
+    def __init__(self, num_envs: int = 1,
+                 max_episode_steps: int | None | _Registered = REGISTERED,
                  config: EnvConfig | None = None, render_mode: str | None = None,
                  **kwargs: Any) -> None:
         num_envs = check_int("num_envs", num_envs)
+        #: True when the time limit is the constructor's default (the registered one), so
+        #: that an adapter asked for another limit may replace it
+        self.default_time_limit = isinstance(max_episode_steps, _Registered)
+        if self.default_time_limit:
+            from offshore_gym import EPISODE_STEPS
+
+            max_episode_steps = EPISODE_STEPS
         if max_episode_steps is not None:
-            max_episode_steps = check_int("max_episode_steps", max_episode_steps)
+            max_episode_steps = check_int("max_episode_steps", max_episode_steps, 1)
         self._check_render_mode(render_mode)
         self.num_envs = int(num_envs)
         self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
@@ -280,9 +304,13 @@ class _OffshoreVectorEnv(RendererOwner, VectorEnv):
 
 class OffshoreCraneVectorEnv(_OffshoreVectorEnv):
     """Native vector version of :class:`~offshore_gym.envs.OffshoreCraneEnv`:
-    ``OffshoreCraneVectorEnv(num_envs=1, max_episode_steps=None, config=None,
+    ``OffshoreCraneVectorEnv(num_envs=1, max_episode_steps=EPISODE_STEPS, config=None,
     render_mode=None, **kwargs)`` with the config and keywords of the single env's card
-    (see the module docstring for seeding, autoreset and info).
+    (see the module docstring for seeding, autoreset, the time limit and info).
+
+    Time limit: 800 steps (:data:`offshore_gym.EPISODE_STEPS`, the registration's) unless
+    ``max_episode_steps`` says otherwise (``None``: no limit); each sub-env's episode is
+    then truncated (``truncated[i] = True``) at its 800th step.
 
     Example
     -------
@@ -297,8 +325,9 @@ class OffshoreCraneVectorEnv(_OffshoreVectorEnv):
 
 
 class OffshoreBargeVectorEnv(_OffshoreVectorEnv):
-    """Native vector version of :class:`~offshore_gym.envs.OffshoreBargeEnv` (arguments as
-    :class:`OffshoreCraneVectorEnv`, keywords as the barge's card).
+    """Native vector version of :class:`~offshore_gym.envs.OffshoreBargeEnv` (arguments,
+    the 800-step default time limit included, as :class:`OffshoreCraneVectorEnv`; keywords
+    as the barge's card).
 
     Example
     -------

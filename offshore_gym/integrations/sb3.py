@@ -9,10 +9,13 @@ generator as an autoreset would) and the next native step advances every sub-env
 ``info["TimeLimit.truncated"]`` is True when an episode ended by the time limit only, so
 that SB3 bootstraps from the terminal observation.
 
-Episodes that end: a vector env constructed directly (``OffshoreCraneVectorEnv(num_envs=8)``)
-has no time limit of its own; the adapter then gives it the registered one,
-:data:`offshore_gym.EPISODE_STEPS` (800 control intervals), so that SB3's learners and
-``evaluate_policy`` see episodes end.  Pass ``max_episode_steps`` to choose another limit.
+Episodes that end: the vector env truncates its own episodes (``make_vec`` gives it the
+registered limit, and a vector env constructed directly, ``OffshoreCraneVectorEnv(num_envs=8)``,
+carries :data:`offshore_gym.EPISODE_STEPS` = 800 control intervals by default), so SB3's
+learners and ``evaluate_policy`` see episodes end.  The adapter adds no time limit of its
+own: it reports the env's ``truncated`` (no double truncation).  ``max_episode_steps``
+replaces a default limit (an env constructed without one, or with ``None``); an env given
+an explicit, different limit is an error.
 
 Episode statistics: like ``VecMonitor``, the adapter puts ``info["episode"] = {"r": return,
 "l": length, "t": wall seconds since the adapter was made}`` into the info of the step that
@@ -57,9 +60,10 @@ class SB3VecEnvAdapter(VecEnv):
     ----------
     venv : the native vector env (``gymnasium.make_vec`` output is accepted as is).
     max_episode_steps : int, optional
-        Time limit given to a vector env that has none (default: the registered
-        :data:`offshore_gym.EPISODE_STEPS`); an env that has one keeps it, and a different
-        value here is an error.
+        Time limit for a vector env whose limit is the constructor's default (it replaces
+        it) or that has none (default then: the registered
+        :data:`offshore_gym.EPISODE_STEPS`); an env given an explicit limit keeps it, and a
+        different value here is an error.
     """
 
     def __init__(self, venv: Any, max_episode_steps: int | None = None) -> None:
@@ -78,6 +82,9 @@ class SB3VecEnvAdapter(VecEnv):
             # SB3 needs episodes that end (learning statistics, evaluate_policy)
             native.max_episode_steps = (EPISODE_STEPS if max_episode_steps is None
                                         else max_episode_steps)
+        elif getattr(native, "default_time_limit", False) and max_episode_steps is not None:
+            native.max_episode_steps = max_episode_steps
+            native.default_time_limit = False
         elif max_episode_steps not in (None, native.max_episode_steps):
             raise ValueError(f"max_episode_steps={max_episode_steps!r}: the vector env already "
                              f"truncates at {native.max_episode_steps} steps")
