@@ -7,7 +7,9 @@
 """
 
 from agents.learners.lagrangian import CONSTRAINTS, CostPenaltyVecEnv, PPOLagrangian, check_budget
-from agents.learners.train import ALGOS, load_policy, train_learner
+from agents.learners.residual import ResidualPolicy, ResidualVecEnv, base_controller
+from agents.learners.train import ALGOS, RESIDUAL_ALGOS, load_policy, train_learner
 
-__all__ = ["ALGOS", "CONSTRAINTS", "CostPenaltyVecEnv", "PPOLagrangian", "check_budget",
+__all__ = ["ALGOS", "CONSTRAINTS", "CostPenaltyVecEnv", "PPOLagrangian", "RESIDUAL_ALGOS",
+           "ResidualPolicy", "ResidualVecEnv", "base_controller", "check_budget",
            "load_policy", "train_learner"]

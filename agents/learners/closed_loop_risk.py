@@ -16,12 +16,47 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["PolicyRisk", "torch_policy_of"]
+__all__ = ["PolicyRisk", "analytic_policy_of", "torch_policy_of"]
 
 
-def torch_policy_of(model: Any, n_mech: int = 4) -> Any:
-    """The :class:`~analysis.risk.closed_loop.TorchPolicy` of an SB3 ``ActorCriticPolicy``
-    (a model with ``.policy``, or the policy itself)."""
+def analytic_policy_of(pol: Any, n_mech: int = 4) -> Any:
+    """The :class:`~analysis.risk.closed_loop_mlp.MLPPolicy` of an SB3 actor (observation
+    scaling -> Linear / activation layers -> action head) over live views of its weights,
+    or None if the actor has another structure (mixed activations, other layers, another
+    features extractor)."""
+    import torch
+
+    from agents.ppo import ScaledObservation
+    from analysis.risk.closed_loop_mlp import MLPPolicy
+
+    fx = pol.pi_features_extractor
+    if isinstance(fx, ScaledObservation):
+        in_scale = 1.0 / fx.inv_scale.detach().double().numpy()
+    elif type(fx).__name__ == "FlattenExtractor":
+        in_scale = np.ones(int(np.prod(pol.observation_space.shape)))
+    else:
+        return None
+    names = {torch.nn.Tanh: "tanh", torch.nn.ReLU: "relu"}
+    layers, acts = [], set()
+    for mod in pol.mlp_extractor.policy_net:
+        if isinstance(mod, torch.nn.Linear):
+            layers.append(mod)
+        elif type(mod) in names:
+            acts.add(names[type(mod)])
+        else:
+            return None
+    if len(acts) > 1 or not isinstance(pol.action_net, torch.nn.Linear):
+        return None
+    layers.append(pol.action_net)
+    views = [(m.weight.detach(), m.bias.detach()) for m in layers]  # live, no autograd
+    return MLPPolicy(views, acts.pop() if acts else "identity", in_scale, n_mech)
+
+
+def torch_policy_of(model: Any, n_mech: int = 4, *, analytic: bool = True) -> Any:
+    """The linearizable policy of an SB3 ``ActorCriticPolicy`` (a model with ``.policy``, or
+    the policy itself): the analytic :class:`~analysis.risk.closed_loop_mlp.MLPPolicy`
+    where the actor is a plain MLP (and ``analytic``), else the
+    :class:`~analysis.risk.closed_loop.TorchPolicy` (``torch.func`` Jacobians)."""
     from analysis.risk.closed_loop import TorchPolicy
 
     pol = getattr(model, "policy", model)
@@ -29,6 +64,10 @@ def torch_policy_of(model: Any, n_mech: int = 4) -> Any:
         if not hasattr(pol, attr):
             raise TypeError(f"expected an SB3 actor-critic policy, {type(pol).__name__} has "
                             f"no {attr}")
+    if analytic:
+        mlp = analytic_policy_of(pol, n_mech)
+        if mlp is not None:
+            return mlp
 
     def mean_action(obs: Any) -> Any:
         features = pol.extract_features(obs, pol.pi_features_extractor)

@@ -24,14 +24,25 @@ import yaml
 
 from offshore_gym.validators import check_int
 
-__all__ = ["ALGOS", "HYPERPARAMS_DIR", "learner_hyperparams", "load_policy", "train_learner"]
+__all__ = ["ALGOS", "HYPERPARAMS_DIR", "RESIDUAL_ALGOS", "learner_hyperparams", "load_policy",
+           "main", "train_learner"]
 
 HYPERPARAMS_DIR = Path(__file__).resolve().parents[1] / "hyperparams"
 #: Learner name -> (dotted class, hyperparameter file, the learner's own keys).
 ALGOS: dict[str, tuple[str, str, tuple[str, ...]]] = {
     "ppo_lagrangian": ("agents.learners.lagrangian.PPOLagrangian", "ppo_lagrangian.yml",
                        ("budget", "constraint", "lagrangian_lr", "lagrangian_init",
-                        "cost_window")),
+                        "cost_window", "cost_start")),
+    "residual_ppo_lagrangian": ("agents.learners.lagrangian.PPOLagrangian",
+                                "residual_ppo_lagrangian.yml",
+                                ("budget", "constraint", "lagrangian_lr", "lagrangian_init",
+                                 "cost_window", "cost_start")),
+}
+#: Learners acting through :class:`~agents.learners.residual.ResidualVecEnv` on the tuned
+#: LQR+ff, and their own keys (``residual_scale``: s of the correction; ``residual_base``:
+#: ``"lqr_ff"`` or ``"lqr"``).
+RESIDUAL_ALGOS: dict[str, tuple[str, ...]] = {
+    "residual_ppo_lagrangian": ("residual_scale", "residual_base"),
 }
 
 
@@ -80,6 +91,8 @@ def train_learner(algo: str, env_id: str, *, seed: int = 0, timesteps: int | Non
     The trained model.
     """
     from agents.ppo import (
+        _META_KEYS,
+        _PPO_KEYS,
         ScaledObservation,
         _policy_kwargs,
         _ppo_kwargs,
@@ -93,6 +106,10 @@ def train_learner(algo: str, env_id: str, *, seed: int = 0, timesteps: int | Non
     hp = learner_hyperparams(algo, env_id, hyperparams_file)
     hp.update(overrides or {})
     own = {k: hp.pop(k) for k in ALGOS[algo][2] if k in hp}
+    res_opts = {k: hp.pop(k) for k in RESIDUAL_ALGOS.get(algo, ()) if k in hp}
+    unknown = set(hp) - set(_META_KEYS) - set(_PPO_KEYS)
+    if unknown:  # a key nobody reads would be silently ignored (cost_start was, once)
+        raise TypeError(f"unknown hyperparameters {sorted(unknown)} for {algo!r} on {env_id!r}")
     total = check_int("timesteps", hp["n_timesteps"] if timesteps is None else timesteps, 1)
     n_envs = int(hp["n_envs"])
     out = Path(out_dir)
@@ -100,6 +117,13 @@ def train_learner(algo: str, env_id: str, *, seed: int = 0, timesteps: int | Non
     set_torch_threads(1)
     env = make_env(env_id, n_envs, {}, None, float(hp.get("gamma", 0.99)))
     env.seed(seed)
+    residual = None
+    if algo in RESIDUAL_ALGOS:
+        from agents.learners.residual import ResidualVecEnv, base_controller
+
+        base, base_info = base_controller(env_id, res_opts.get("residual_base", "lqr_ff"))
+        env = ResidualVecEnv(env, base, float(res_opts.get("residual_scale", 1.0)))
+        residual = {"scale": env.scale, "base": base_info}
     policy_kwargs = _policy_kwargs(hp.get("policy_kwargs"))
     policy_kwargs.setdefault("features_extractor_class", ScaledObservation)
     policy_kwargs.setdefault("features_extractor_kwargs",
@@ -121,7 +145,8 @@ def train_learner(algo: str, env_id: str, *, seed: int = 0, timesteps: int | Non
     env_s = model.cost_env.env_seconds if hasattr(model, "cost_env") else float("nan")
     record = {
         "algo": algo, "class": ALGOS[algo][0], "env_id": env_id, "seed": seed,
-        "timesteps": total, "hyperparams": {**hp, **own}, "train_seconds": wall,
+        "timesteps": total, "hyperparams": {**hp, **own, **res_opts}, "residual": residual,
+        "train_seconds": wall,
         "env_seconds": env_s, "env_share": env_s / wall if wall > 0 else float("nan"),
         "lagrangian_trace": getattr(model, "lagrangian_trace", None),
         "command": shlex.join([sys.executable, *sys.argv]),
@@ -161,4 +186,49 @@ def load_policy(path: str | os.PathLike, env_id: str) -> Any:
     if algo not in ALGOS:
         raise ValueError(f"policy {zip_path}: unknown algo {algo!r} in {meta_path} "
                          f"(known: {sorted(ALGOS)})")
-    return _learner_class(algo).load(zip_path, device="cpu")
+    model = _learner_class(algo).load(zip_path, device="cpu")
+    if algo not in RESIDUAL_ALGOS:
+        return model
+    from agents.learners.residual import ResidualPolicy, base_controller
+
+    res = meta.get("residual") or {}
+    base_info = res.get("base") or {}
+    base, now = base_controller(env_id, base_info.get("kind", "lqr_ff"))
+    for key in ("R_scale", "Qv_scale"):
+        if key in base_info and base_info[key] != now.get(key):
+            raise ValueError(f"policy {zip_path} was trained on a base with {key}="
+                             f"{base_info[key]!r}, the tuned one is now {now.get(key)!r}")
+    return ResidualPolicy(base, model, float(res.get("scale", 1.0)), name=zip_path.stem)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m agents.learners ALGO ENV_ID [--seed S] [--timesteps N] [--out DIR]
+    [--set KEY=YAML ...]``: :func:`train_learner` from the command line."""
+    import argparse
+
+    ap = argparse.ArgumentParser(prog="python -m agents.learners",
+                                 description=main.__doc__)
+    ap.add_argument("algo", choices=sorted(ALGOS))
+    ap.add_argument("env_id")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--timesteps", type=int, default=None)
+    ap.add_argument("--out", default=None, help="default runs/<algo>_<env_id>_s<seed>")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a YAML entry (value parsed as YAML)")
+    ap.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    args = ap.parse_args(argv)
+    overrides = {}
+    for item in args.set:
+        key, sep, value = item.partition("=")
+        if not sep:
+            ap.error(f"--set expects KEY=VALUE, got {item!r}")
+        overrides[key] = yaml.safe_load(value)
+    out = args.out or f"runs/{args.algo}_{args.env_id}_s{args.seed}"
+    train_learner(args.algo, args.env_id, seed=args.seed, timesteps=args.timesteps,
+                  out_dir=out, overrides=overrides or None, progress=not args.quiet)
+    print(f"wrote {out}/model.zip and {out}/model.json")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

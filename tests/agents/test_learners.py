@@ -148,11 +148,17 @@ def test_closed_loop_risk_of_an_sb3_policy(tiny_run):
     from agents.shaping import RiskShapingVecEnv
 
     model, _ = tiny_run
-    tp = torch_policy_of(model)
+    tp = torch_policy_of(model, analytic=False)
+    fast = torch_policy_of(model)  # the analytic MLP Jacobian over the live weights
+    assert type(fast).__name__ == "MLPPolicy"
     obs = np.random.default_rng(0).normal(size=(5, 6)) * [1, 0.5, 0.05, 0.03, 1, 1]
-    np.testing.assert_allclose(tp(obs), model.predict(obs.astype(np.float32),
-                                                      deterministic=True)[0], atol=1e-6)
+    for pol in (tp, fast):
+        np.testing.assert_allclose(pol(obs), model.predict(obs.astype(np.float32),
+                                                           deterministic=True)[0], atol=1e-6)
     v, jac = tp.linearize(obs)
+    v_fast, jac_fast = fast.linearize(obs)
+    np.testing.assert_allclose(v_fast, v, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(jac_fast, jac, rtol=1e-4, atol=1e-5)
     h = 1e-3 * np.array([1.0, 0.5, 0.05, 0.03])  # central differences on the float32 net
     for j in range(4):
         d = np.zeros(6)
@@ -170,3 +176,123 @@ def test_closed_loop_risk_of_an_sb3_policy(tiny_run):
     # the shaping wrapper takes it as its risk callable
     shaped = RiskShapingVecEnv(model.get_env(), risk, kappa=1.0, mode="potential")
     assert shaped is not None
+
+
+# --- the residual learner on the tuned LQR+ff ---------------------------------------------------
+class FixedResidual:
+    """An SB3-like model whose deterministic action is a fixed residual."""
+
+    def __init__(self, r):
+        self.r = np.asarray(r, np.float32)
+
+    def predict(self, obs, deterministic=True):
+        return np.broadcast_to(self.r, (np.atleast_2d(obs).shape[0], self.r.size)).copy(), None
+
+
+class Recorder(ScriptedCosts):
+    """Two envs with observations set by hand that record the actions they receive."""
+
+    def __init__(self, obs):
+        super().__init__(np.zeros((8, 2)), np.zeros((8, 2)))
+        box = gymnasium.spaces.Box(-np.inf, np.inf, (obs.shape[1],), np.float32)
+        self.observation_space = box
+        self.action_space = gymnasium.spaces.Box(-1.0, 1.0, (2,), np.float32)
+        self.obs, self.actions = obs.astype(np.float32), []
+
+    def reset(self):
+        return self.obs
+
+    def step_async(self, actions):
+        self.actions.append(np.array(actions))
+
+    def step_wait(self):
+        _, r, d, i = super().step_wait()
+        return self.obs, r, d, i
+
+
+def test_residual_env_adds_the_correction_to_the_base_and_clips():
+    from agents.learners.residual import ResidualVecEnv, base_controller
+
+    base, info = base_controller(TASK_ID)
+    assert info["kind"] == "lqr_ff" and info["task"] == "LimitedTagline"
+    obs = np.array([[0.5, 0.1, 0.02, 0.01, 1.0, 0.0], [-3.0, -0.4, -0.08, -0.05, 0.0, 1.0]])
+    inner = Recorder(obs)
+    env = ResidualVecEnv(inner, base, scale=0.5)
+    env.reset()
+    env.step(np.zeros((2, 2), np.float32))  # zero residual: exactly the baseline's action
+    np.testing.assert_array_equal(inner.actions[-1], base(obs))
+    r = np.array([[0.4, -3.0], [1.0, 0.2]], np.float32)  # -3 is clipped to -1 first
+    env.step(r)
+    want = np.clip(base(obs).astype(np.float64) + 0.5 * np.clip(r, -1, 1), -1, 1)
+    np.testing.assert_allclose(inner.actions[-1], want, rtol=1e-6)
+    assert np.all(np.abs(inner.actions[-1]) <= 1.0)
+    with pytest.raises(ValueError, match="non-finite"):
+        env.step(np.full((2, 2), np.nan, np.float32))
+    with pytest.raises(ValueError, match="scale"):
+        ResidualVecEnv(inner, base, scale=0.0)
+
+
+def test_residual_policy_is_the_base_at_zero_correction():
+    from agents.learners.residual import ResidualPolicy, base_controller
+
+    base, _ = base_controller("LimitedTagline")
+    obs = np.random.default_rng(1).normal(size=(16, 6)) * [1, 0.3, 0.05, 0.03, 1, 1]
+    np.testing.assert_array_equal(ResidualPolicy(base, FixedResidual([0, 0]), 1.0)(obs),
+                                  base(obs))
+    out = ResidualPolicy(base, FixedResidual([0.25, -0.25]), 0.5)(obs)
+    np.testing.assert_allclose(out, np.clip(base(obs) + [0.125, -0.125], -1, 1), atol=1e-6)
+    with pytest.raises(ValueError, match="non-finite"):
+        ResidualPolicy(base, FixedResidual([np.nan, 0]), 1.0)(obs)
+    with pytest.raises(ValueError, match="Nowhere|task"):
+        base_controller("Nowhere")
+
+
+@pytest.fixture(scope="module")
+def tiny_residual(tmp_path_factory):
+    out = tmp_path_factory.mktemp("residual")
+    overrides = {"n_envs": 2, "n_steps": 64, "batch_size": 64, "n_epochs": 1,
+                 "policy_kwargs": "dict(net_arch=[8], log_std_init=-3.0)", "cost_start": 0}
+    model = train_learner("residual_ppo_lagrangian", TASK_ID, seed=1, timesteps=128,
+                          out_dir=out, overrides=overrides, progress=False)
+    return model, out
+
+
+def test_residual_run_starts_at_the_baseline_and_loads_checked(tiny_residual, tmp_path):
+    from agents.learners.residual import ResidualPolicy, base_controller
+
+    model, out = tiny_residual
+    record = json.loads((out / "model.json").read_text())
+    assert record["residual"]["base"]["kind"] == "lqr_ff"
+    assert record["residual"]["scale"] == 1.0
+    pol = load_policy(out / "model.zip", TASK_ID)
+    assert isinstance(pol, ResidualPolicy)
+    base, _ = base_controller(TASK_ID)
+    obs = np.random.default_rng(2).normal(size=(32, 6)) * [1, 0.3, 0.05, 0.03, 1, 1]
+    # SB3's orthogonal init gives the action head gain 0.01; after one tiny update the
+    # correction stays a small fraction of the action range
+    assert np.max(np.abs(pol(obs) - base(obs))) < 0.1
+    with pytest.raises(ValueError, match="OffshoreCraneIrregular-v1"):
+        load_policy(out / "model.zip", "OffshoreCraneIrregular-v1")
+    (tmp_path / "lonely.zip").write_bytes((out / "model.zip").read_bytes())
+    with pytest.raises(FileNotFoundError, match="lonely.json"):
+        load_policy(tmp_path / "lonely.zip", TASK_ID)
+
+
+def test_unknown_hyperparameter_is_an_error(tmp_path):
+    with pytest.raises(TypeError, match="cost_begin"):
+        train_learner("residual_ppo_lagrangian", TASK_ID, timesteps=64, out_dir=tmp_path,
+                      overrides={"cost_begin": 10}, progress=False)
+    assert not list(tmp_path.iterdir())
+
+
+def test_horizon_and_budget_of_the_learners_are_checked(tmp_path):
+    from agents.learners.closed_loop_risk import PolicyRisk
+
+    for h in (0.0, -2.0):
+        with pytest.raises(ValueError, match="horizon"):
+            PolicyRisk(gymnasium.make(TASK_ID).unwrapped, h)
+    for bad in (0.0, 1.5):
+        with pytest.raises(ValueError, match="budget"):
+            train_learner("residual_ppo_lagrangian", TASK_ID, timesteps=64, out_dir=tmp_path,
+                          overrides={"budget": bad, "n_envs": 2}, progress=False)
+    assert not list(tmp_path.glob("model*"))

@@ -176,3 +176,56 @@ def test_bad_input(env):
         ClosedLoopLSL(env, NaNLinear(), 2.0)(obs)
     with pytest.raises(TypeError, match="linearize"):
         ClosedLoopLSL(env, nan_policy, 2.0)
+
+
+@pytest.mark.parametrize("activation", ["tanh", "relu", "identity"])
+def test_mlp_jacobian_matches_central_differences(activation):
+    from analysis.risk.closed_loop_mlp import MLPPolicy
+
+    rng = np.random.default_rng(6)
+    widths = [6, 16, 12, 2]
+    layers = [(rng.normal(size=(o, i)) / math.sqrt(i), rng.normal(size=o) * 0.1)
+              for i, o in zip(widths[:-1], widths[1:], strict=True)]
+    scale = np.array([5.0, 1.0, 0.1, 0.05, 1.0, 1.0])
+    pol = MLPPolicy(layers, activation, scale, n_mech=4)
+    obs = rng.normal(size=(7, 6)) * scale
+    v, jac = pol.linearize(obs)
+    assert v.shape == (7, 2) and jac.shape == (7, 2, 4)
+    for j in range(4):  # float64: central differences agree to O(h^2)
+        d = np.zeros(6)
+        d[j] = 1e-6 * scale[j]
+        fd = (pol.pre_clip(obs + d) - pol.pre_clip(obs - d)) / (2 * d[j])
+        np.testing.assert_allclose(jac[:, :, j], fd, rtol=1e-5, atol=1e-7)
+    np.testing.assert_allclose(pol(obs), np.clip(v, -1, 1))
+
+
+def test_mlp_policy_in_torch_equals_torch_func():
+    torch = pytest.importorskip("torch")
+    from analysis.risk.closed_loop_mlp import MLPPolicy
+
+    torch.manual_seed(0)
+    net = torch.nn.Sequential(torch.nn.Linear(6, 32), torch.nn.Tanh(), torch.nn.Linear(32, 32),
+                              torch.nn.Tanh(), torch.nn.Linear(32, 2))
+    scale = torch.tensor([5.0, 1.0, 0.1, 0.05, 1.0, 1.0])
+    ref = TorchPolicy(lambda o: net(o / scale), n_mech=4)
+    lin = [m for m in net if isinstance(m, torch.nn.Linear)]
+    fast = MLPPolicy([(m.weight.detach(), m.bias.detach()) for m in lin], "tanh",
+                     scale.numpy(), n_mech=4)
+    obs = np.random.default_rng(7).normal(size=(9, 6)) * scale.numpy()
+    (v0, j0), (v1, j1) = ref.linearize(obs), fast.linearize(obs)
+    np.testing.assert_allclose(v1, v0, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(j1, j0, rtol=1e-4, atol=1e-5)
+    with torch.no_grad():  # live views: an in-place weight update shows at the next call
+        lin[-1].weight.mul_(2.0)
+        lin[-1].bias.mul_(2.0)
+    np.testing.assert_allclose(fast.linearize(obs)[1], 2 * j1, rtol=1e-6)
+
+
+def test_mlp_policy_shapes_are_checked():
+    from analysis.risk.closed_loop_mlp import MLPPolicy
+
+    with pytest.raises(ValueError, match=r"layers\[1\]"):
+        MLPPolicy([(np.zeros((4, 6)), np.zeros(4)), (np.zeros((2, 5)), np.zeros(2))], "tanh",
+                  np.ones(6), 4)
+    with pytest.raises(ValueError, match="activation"):
+        MLPPolicy([(np.zeros((2, 6)), np.zeros(2))], "softsign", np.ones(6), 4)
