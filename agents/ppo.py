@@ -1,22 +1,28 @@
-"""Train PPO (stable-baselines3) on the native vector environment.
+"""PPO (stable-baselines3) on the native vector environment: the pieces rl_zoo3 is run with.
 
-:func:`train` reads the hyperparameters of an environment id from
-``agents/hyperparams/ppo.yml`` (the rl-baselines3-zoo layout), overrides them with the
-caller's, and runs PPO on ``gymnasium.make_vec(env_id, num_envs=n_envs)`` seen through
-:class:`offshore_gym.envs.SB3VecEnvAdapter`, optionally with risk shaping
-(:mod:`agents.shaping`).  Everything a rerun needs is written to ``out_dir``:
+:func:`train` trains PPO through rl_zoo3's ExperimentManager
+(:func:`agents.training.train_algorithm`, ``algo="ppo"``): the hyperparameters of an
+environment id come from ``agents/hyperparams/ppo.yml`` (the rl-baselines3-zoo layout),
+overridden by the caller's, and PPO runs on ``gymnasium.make_vec(env_id, num_envs=n_envs)``
+seen through :class:`offshore_gym.envs.SB3VecEnvAdapter` (one batched step for all
+sub-envs), optionally with risk shaping (:mod:`agents.shaping`).  This module holds what
+that run is made of: the hyperparameter checks, the env (:func:`make_env`), the policy's
+scaling layer, the learning curve, the progress bar, the checkpoints and their identity.
+Everything a rerun needs is written to ``out_dir``:
 
 ==========================  ===============================================================
 ``model.zip``               the final model (``PPO.load``)
 ``config.yml``              the resolved configuration: hyperparameters, env kwargs, shaping
 ``seed.txt``                the seed
-``command.txt``             the exact command line (``sys.argv``) and the train() call
+``command.txt``             the exact command line (``sys.argv``) and the equivalent call
+``<env_id>/``               the zoo's record: config.yml, args.yml, command.txt
 ``learning_curve.csv/png``  per rollout: timesteps, mean training return (unshaped) and
                             length of the episodes finished in it; per evaluation: the mean
                             eval return
 ``evaluations.npz``         SB3's EvalCallback record (deterministic policy, separate env)
 ``best_model.zip``          best model on the evaluation env
-``checkpoints/``            ``ppo_<steps>_steps.zip`` every ``checkpoint_freq`` steps
+``checkpoints/``            ``ppo_<steps>_steps.zip`` every ``checkpoint_freq`` steps and at
+                            the end, ``identity.json`` (the configuration that wrote them)
 ==========================  ===============================================================
 
 If ``out_dir/checkpoints`` holds a checkpoint, training resumes from the latest one and
@@ -26,7 +32,9 @@ The policy network's input is the observation divided by fixed reference scales 
 environment (``task.reference_scale``: x_crit, alpha_crit and the velocities of those
 amplitudes at the natural frequencies; 1 for cos phi, sin phi), a parameter-free first
 layer (:class:`ScaledObservation`) stored in the zip, so a saved model needs no separate
-normalization statistics.
+normalization statistics.  The YAML names it as the zoo's ``env_wrapper``
+(``ScaleObservation``); ``python -m rl_zoo3.train`` applies that wrapper to the env, the
+project's experiment realises it as this layer, with the same scales.
 
 Determinism: ``torch.set_num_threads(1)``, ``device="cpu"`` and SB3's ``seed`` (which
 seeds torch, NumPy's legacy global generator for SB3 internals, and the env through the
@@ -41,8 +49,6 @@ from __future__ import annotations
 import csv
 import math
 import os
-import shlex
-import sys
 import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -53,16 +59,10 @@ import numpy as np
 import torch
 import yaml
 from stable_baselines3 import PPO
-from stable_baselines3.common.callbacks import (
-    BaseCallback,
-    CallbackList,
-    CheckpointCallback,
-    EvalCallback,
-)
+from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 
 import offshore_gym  # noqa: F401  (registers the environments)
-from offshore_gym.parallel import set_torch_threads
 from offshore_gym.validators import check_int
 
 __all__ = [
@@ -119,7 +119,8 @@ def observation_scale(task: Any) -> list[float]:
 
 def _check_env_wrapper(value: Any) -> None:
     """The native vector env takes no single-env wrappers: only the observation scaling
-    (realised as the policy's first layer) is accepted."""
+    (realised as the policy's first layer) is accepted.  (rl_zoo3.train's own DummyVecEnv
+    of single envs takes any.)"""
     names = [value] if isinstance(value, str) else list(value or [])
     if any(n != SCALE_WRAPPER for n in names):
         raise ValueError(f"env_wrapper: the native vector env of offshore-gym train accepts "
@@ -190,9 +191,9 @@ class _Progress(BaseCallback):
     kernels and torch's first passes, and a bar started before them shows an ETA of hours.
     """
 
-    def __init__(self, total: int, initial: int) -> None:
+    def __init__(self, total: int, initial: int, desc: str = "PPO") -> None:
         super().__init__()
-        self.total, self.initial = total, initial
+        self.total, self.initial, self.desc = total, initial, desc
         self.bar: Any = None
 
     def _on_step(self) -> bool:
@@ -205,7 +206,7 @@ class _Progress(BaseCallback):
             from tqdm.auto import tqdm
 
             self.bar = tqdm(total=self.total, initial=min(self.num_timesteps, self.total),
-                            unit="step", desc="PPO")
+                            unit="step", desc=self.desc)
 
     def _on_training_end(self) -> None:
         if self.bar is not None:
@@ -304,14 +305,13 @@ def _write_curve(rows: list[dict[str, Any]], out: Path, title: str) -> None:
     plt.close(fig)
 
 
-def _checkpoints(ckpt_dir: Path) -> list[tuple[Path, int]]:
-    """``ppo_<steps>_steps.zip`` files, newest (most steps) first."""
-    found = []
-    for p in ckpt_dir.glob("ppo_*_steps.zip"):
-        try:
-            found.append((p, int(p.stem.split("_")[1])))
-        except (IndexError, ValueError):
-            continue
+def _checkpoints(ckpt_dir: Path, prefix: str = "ppo") -> list[tuple[Path, int]]:
+    """``<prefix>_<steps>_steps.zip`` files, newest (most steps) first."""
+    import re
+
+    pattern = re.compile(rf"{re.escape(prefix)}_(\d+)_steps")
+    found = [(p, int(m.group(1))) for p in ckpt_dir.glob(f"{prefix}_*_steps.zip")
+             if (m := pattern.fullmatch(p.stem))]
     return sorted(found, key=lambda c: -c[1])
 
 
@@ -332,10 +332,10 @@ def _readable_checkpoint(path: Path) -> str | None:
     return f"missing {sorted(missing)}" if missing else None
 
 
-def _latest_checkpoint(ckpt_dir: Path) -> tuple[Path, int] | None:
-    """The newest whole checkpoint; a corrupt or half-written newer one (a killed run)
-    is skipped with a warning that names it."""
-    for path, steps in _checkpoints(ckpt_dir):
+def _latest_checkpoint(ckpt_dir: Path, prefix: str = "ppo") -> tuple[Path, int] | None:
+    """The newest whole checkpoint of ``prefix`` (the algorithm); a corrupt or
+    half-written newer one (a killed run) is skipped with a warning that names it."""
+    for path, steps in _checkpoints(ckpt_dir, prefix):
         reason = _readable_checkpoint(path)
         if reason is None:
             return path, steps
@@ -349,10 +349,10 @@ IDENTITY_FILE = "identity.json"
 
 
 def _identity(env_id: str, seed: int, hp: dict[str, Any], env_kwargs: dict[str, Any],
-              risk_shaping: dict[str, Any] | None) -> dict[str, Any]:
+              risk_shaping: dict[str, Any] | None, algo: str = "ppo") -> dict[str, Any]:
     """What a checkpoint must share with the run that resumes it: everything that shapes
     the model except the total number of timesteps (a resumed run may go further)."""
-    return {"algo": "ppo", "env_id": env_id, "seed": int(seed),
+    return {"algo": algo, "env_id": env_id, "seed": int(seed),
             "hyperparams": {k: repr(v) for k, v in sorted(hp.items()) if k != "n_timesteps"},
             "env_kwargs": {k: repr(v) for k, v in sorted(env_kwargs.items())},
             "risk_shaping": None if not risk_shaping else {
@@ -451,42 +451,6 @@ def _ppo_kwargs(hp: dict[str, Any]) -> dict[str, Any]:
     return ppo_kwargs
 
 
-def _run_config(env_id: str, seed: int, total: int, hp: dict[str, Any],
-                policy_kwargs: dict[str, Any], env_kwargs: dict[str, Any],
-                risk_shaping: dict[str, Any] | None, eval_freq: int, n_eval_episodes: int,
-                checkpoint_freq: int, resumed: tuple[Path, int] | None) -> dict[str, Any]:
-    """The resolved configuration written to config.yml."""
-    return {
-        "algo": "ppo", "env_id": env_id, "seed": seed, "timesteps": total,
-        "hyperparams": {k: v for k, v in hp.items()},
-        "resolved_policy_kwargs": repr(policy_kwargs),
-        "env_kwargs": {k: repr(v) for k, v in env_kwargs.items()},
-        "risk_shaping": None if not risk_shaping else {
-            k: (getattr(v, "__qualname__", repr(v)) if callable(v) else v)
-            for k, v in risk_shaping.items()},
-        "eval_freq": eval_freq, "n_eval_episodes": n_eval_episodes,
-        "checkpoint_freq": checkpoint_freq,
-        "resumed_from": None if resumed is None else str(resumed[0]),
-        "versions": {"offshore_gym": offshore_gym.__version__,
-                     "stable_baselines3": __import__("stable_baselines3").__version__,
-                     "torch": str(torch.__version__), "gymnasium": gymnasium.__version__,
-                     "numpy": np.__version__},
-    }
-
-
-def _write_run_record(out: Path, config: dict[str, Any],
-                      hyperparams: dict[str, Any] | None) -> None:
-    """config.yml, seed.txt and command.txt (the command line and the train() call)."""
-    with open(out / "config.yml", "w") as fh:
-        yaml.safe_dump(config, fh, sort_keys=False)
-    (out / "seed.txt").write_text(f"{config['seed']}\n")
-    call = (f"agents.ppo.train(env_id={config['env_id']!r}, timesteps={config['timesteps']}, "
-            f"seed={config['seed']}, "
-            f"out_dir={str(out)!r}, risk_shaping={config['risk_shaping']!r}, "
-            f"hyperparams={hyperparams!r}, env_kwargs={config['env_kwargs']!r})")
-    (out / "command.txt").write_text(shlex.join([sys.executable, *sys.argv]) + "\n" + call + "\n")
-
-
 def train(
     env_id: str = "OffshoreCrane-v0",
     timesteps: int | None = None,
@@ -503,7 +467,8 @@ def train(
     progress: bool = True,
     verbose: int = 0,
 ) -> PPO:
-    """Train PPO and write the run's artefacts to ``out_dir`` (module docstring).
+    """Train PPO through rl_zoo3's experiment manager (:func:`agents.training.train_algorithm`
+    with ``algo="ppo"``) and write the run's artefacts to ``out_dir`` (module docstring).
 
     Parameters
     ----------
@@ -541,89 +506,13 @@ def train(
     PPO
         The trained model.
     """
-    seed = check_int("seed", seed, 0)
-    eval_freq = check_int("eval_freq", eval_freq, 1)
-    checkpoint_freq = check_int("checkpoint_freq", checkpoint_freq, 1)
-    n_eval_episodes = check_int("n_eval_episodes", n_eval_episodes, 1)
-    hp = resolve_hyperparams(env_id, hyperparams, hyperparams_file)
-    total = int(hp["n_timesteps"] if timesteps is None else timesteps)
-    if total < 1:
-        raise ValueError(f"timesteps must be a positive integer, got {timesteps!r}")
-    n_envs = int(hp["n_envs"])
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    ckpt_dir = out / "checkpoints"
+    from agents.training import train_algorithm
 
-    set_torch_threads(1)  # after numba's pool has started: its start resets torch's count
-    env_kwargs = dict(env_kwargs or {})
-    env = make_env(env_id, n_envs, env_kwargs, risk_shaping, float(hp.get("gamma", 0.99)))
-    eval_env = make_env(env_id, min(n_eval_episodes, 8), env_kwargs)
-    eval_env.seed(seed + 1_000_000)
-    policy_kwargs = _policy_kwargs(hp.get("policy_kwargs"))
-    policy_kwargs.setdefault("features_extractor_class", ScaledObservation)
-    policy_kwargs.setdefault("features_extractor_kwargs",
-                             {"scale": observation_scale(_task_of(env))})
-    ppo_kwargs = _ppo_kwargs(hp)
-
-    identity = _identity(env_id, seed, hp, env_kwargs, risk_shaping)
-    resumed = _latest_checkpoint(ckpt_dir) if ckpt_dir.is_dir() else None
-    if resumed is not None:
-        _check_identity(ckpt_dir, identity)
-    model = PPO(hp.get("policy", "MlpPolicy"), env, seed=seed, device="cpu",
-                policy_kwargs=policy_kwargs, verbose=verbose, **ppo_kwargs)
-    if resumed is not None:
-        # the weights and optimizer state only (torch tensors, weights_only): a checkpoint
-        # is never unpickled; its step count is in its name
-        model.set_parameters(str(resumed[0]), exact_match=True, device="cpu")
-        model.num_timesteps = resumed[1]
-        model.set_random_seed(seed + resumed[1])
-        start = resumed[1]
-    else:
-        start = 0
-    _write_identity(ckpt_dir, identity)
-
-    config = _run_config(env_id, seed, total, hp, policy_kwargs, env_kwargs, risk_shaping,
-                         eval_freq, n_eval_episodes, checkpoint_freq, resumed)
-    _write_run_record(out, config, hyperparams)
-
-    rows = _read_curve(out / "learning_curve.csv") if resumed is not None else []
-    rows = [r for r in rows if float(r["timesteps"]) <= start]
-    eval_cb = EvalCallback(eval_env, n_eval_episodes=n_eval_episodes,
-                           eval_freq=max(eval_freq // n_envs, 1), log_path=str(out),
-                           best_model_save_path=str(out), deterministic=True, verbose=0)
-    callbacks: list[BaseCallback] = [
-        CheckpointCallback(save_freq=max(checkpoint_freq // n_envs, 1), save_path=str(ckpt_dir),
-                           name_prefix="ppo"),
-        eval_cb,
-        _Curve(rows, eval_cb),
-    ]
-    if progress:
-        callbacks.append(_Progress(total, start))
-    remaining = total - start
-    try:
-        if remaining > 0:
-            with warnings.catch_warnings():
-                # the eval env is deliberately not shaped (it reports the task's return)
-                warnings.filterwarnings("ignore", "Training and eval env are not of the same type")
-                model.learn(total_timesteps=remaining, callback=CallbackList(callbacks),
-                            reset_num_timesteps=resumed is None)
-            _final_evaluation(model, eval_env, rows, n_eval_episodes)
-    except KeyboardInterrupt:
-        # Ctrl-C or SIGTERM: a checkpoint at the steps reached, so that the run resumes
-        from offshore_gym.cli.output import atomic_path
-
-        with atomic_path(ckpt_dir / f"ppo_{model.num_timesteps}_steps.zip") as tmp:
-            model.save(tmp)
-        raise
-    finally:
-        from offshore_gym.cli.output import atomic_path
-
-        with atomic_path(out / "model.zip") as tmp:
-            model.save(tmp)
-        _write_curve(rows, out, f"PPO on {env_id}, seed {seed}")
-        env.close()
-        eval_env.close()
-    return model
+    return train_algorithm("ppo", env_id, timesteps, seed, out_dir, risk_shaping,
+                           hyperparams=hyperparams, hyperparams_path=hyperparams_file,
+                           env_kwargs=env_kwargs, eval_freq=eval_freq,
+                           n_eval_episodes=n_eval_episodes, checkpoint_freq=checkpoint_freq,
+                           progress=progress, verbose=verbose)
 
 
 def _final_evaluation(model: PPO, eval_env: Any, rows: list[dict[str, Any]],

@@ -1,7 +1,17 @@
-"""Training runs of the command line: PPO with timing, risk shaping and shipping.
+"""Training runs of the command line: rl_zoo3's experiment manager, timing, risk shaping,
+shipping.
+
+rl-baselines3-zoo is the engine (:func:`train_algorithm`): its ExperimentManager reads the
+YAML of ``agents/hyperparams/<algo>.yml`` and the overrides, builds schedules, action noise,
+the evaluation callback, checkpoints and the saved config/args/command, and creates the
+model; :class:`OffshoreExperiment` (a subclass, built on first use) changes only what is
+specific to this project: the native batched vector env instead of a DummyVecEnv of single
+envs, risk shaping on the training env, the observation scaling as the policy's first
+layer, the project's learners in the zoo's ALGOS (:func:`register_algorithms`), and a
+resume that restores weights without unpickling.
 
 :func:`run_training` is what ``offshore-gym train`` (:mod:`offshore_gym.cli.train`) calls:
-it resolves the risk shaping, sets the thread counts, runs :func:`agents.ppo.train` under a
+it resolves the risk shaping, sets the thread counts, runs :func:`train_algorithm` under a
 :class:`StepTimer` and appends the timing to ``timing.json`` in the output folder.
 :func:`ship` / :func:`regression_figures` put a trained model into ``agents/policies`` with
 the JSON beside it that ``tests/agents/test_shipped_policies.py`` checks.
@@ -28,8 +38,9 @@ from offshore_gym.parallel import set_torch_threads
 from offshore_gym.params import BargeParams
 from offshore_gym.validators import check_choice, check_int, check_real
 
-__all__ = ["REGRESSION_SETTINGS", "ScaledInputPolicy", "StepTimer", "TrainingConfig",
-           "TrainingResult", "regression_figures", "run_training", "ship", "zoo_policy"]
+__all__ = ["PROJECT_ALGOS", "REGRESSION_SETTINGS", "ScaledInputPolicy", "StepTimer",
+           "TrainingConfig", "TrainingResult", "algo_hyperparams", "register_algorithms",
+           "regression_figures", "run_training", "ship", "train_algorithm", "zoo_policy"]
 
 
 @dataclass(frozen=True)
@@ -38,8 +49,12 @@ class TrainingConfig:
 
     Parameters
     ----------
+    algo : str
+        ``ppo`` (default), any algorithm of rl_zoo3's ALGOS with a file
+        ``agents/hyperparams/<algo>.yml`` (``sac``, ``td3``), or a project learner of
+        :data:`PROJECT_ALGOS` (``ppo_lagrangian``).
     env_id : str
-        A registered offshore env id with an entry in ``agents/hyperparams/ppo.yml``.
+        A registered offshore env id with an entry in ``agents/hyperparams/<algo>.yml``.
     out : path
         Output folder (resumed from if it holds checkpoints).
     timesteps : int, optional
@@ -66,6 +81,7 @@ class TrainingConfig:
         tqdm progress bar.
     """
 
+    algo: str = "ppo"
     env_id: str = "OffshoreCrane-v0"
     out: Path = Path("runs/ppo")
     timesteps: int | None = None
@@ -102,6 +118,7 @@ class TrainingResult:
     """What :func:`run_training` returns: where everything went and how long it took."""
 
     completed: bool
+    algo: str
     env_id: str
     seed: int
     timesteps: int | None
@@ -138,7 +155,8 @@ def _set_threads(numba_threads: int) -> None:
 
 
 def run_training(config: TrainingConfig) -> TrainingResult:
-    """Train PPO as configured; append this invocation's timing to ``out/timing.json``.
+    """Train as configured (:func:`train_algorithm`: rl_zoo3's experiment manager on the
+    native vector env); append this invocation's timing to ``out/timing.json``.
 
     Raises
     ------
@@ -147,8 +165,6 @@ def run_training(config: TrainingConfig) -> TrainingResult:
         names the setting).  A Ctrl-C ends the run with ``completed=False`` (the model and
         the curve reached so far are saved).
     """
-    from agents.ppo import train
-
     try:
         gym.spec(config.env_id)
     except gym.error.Error:
@@ -165,16 +181,16 @@ def run_training(config: TrainingConfig) -> TrainingResult:
     timer = StepTimer()
     try:
         with timer.measure():
-            model = train(config.env_id, config.timesteps, config.seed, out, shaping,
-                          hyperparams=None if config.hyperparams is None
-                          else dict(config.hyperparams),
-                          env_kwargs=env_kwargs, eval_freq=config.eval_freq,
-                          checkpoint_freq=config.checkpoint_freq, progress=config.progress)
+            model = train_algorithm(
+                config.algo, config.env_id, config.timesteps, config.seed, out, shaping,
+                hyperparams=None if config.hyperparams is None else dict(config.hyperparams),
+                env_kwargs=env_kwargs, eval_freq=config.eval_freq,
+                checkpoint_freq=config.checkpoint_freq, progress=config.progress)
         steps = int(model.num_timesteps)
     except KeyboardInterrupt:  # Ctrl-C, or SIGTERM (offshore_gym.cli.app raises it for both)
         from agents.ppo import _latest_checkpoint
 
-        latest = _latest_checkpoint(out / "checkpoints")  # the one the interrupt saved
+        latest = _latest_checkpoint(out / "checkpoints", config.algo)  # the interrupt's
         completed, steps = False, None if latest is None else latest[1]
     except TypeError as exc:
         raise ValueError(str(exc)) from None
@@ -185,9 +201,414 @@ def run_training(config: TrainingConfig) -> TrainingResult:
     from offshore_gym.cli.output import atomic_write_text
 
     atomic_write_text(timing_file, json.dumps(history, indent=1) + "\n")
-    files = sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file())
-    return TrainingResult(completed=completed, env_id=config.env_id, seed=config.seed,
-                          timesteps=steps, out=str(out), files=files, timing=timer.to_dict())
+    files = sorted(str(p.relative_to(out)) for p in out.rglob("*")
+                   if p.is_file() and p.name != ".lock")
+    return TrainingResult(completed=completed, algo=config.algo, env_id=config.env_id,
+                          seed=config.seed, timesteps=steps, out=str(out), files=files,
+                          timing=timer.to_dict())
+
+
+# --- rl-zoo3 as the engine ---------------------------------------------------------------
+#: Seed offset of the evaluation env (its episodes differ from the training env's).
+EVAL_SEED_OFFSET = 1_000_000
+#: Keys of a zoo YAML entry that are not keywords of the algorithm (rl_zoo3.exp_manager).
+ZOO_META_KEYS = frozenset({"n_envs", "n_timesteps", "policy", "policy_kwargs", "env_wrapper",
+                           "normalize", "frame_stack", "vec_env_wrapper", "callback",
+                           "noise_type", "noise_std", "monitor_kwargs", "env_kwargs"})
+#: The project's learners, added to rl_zoo3's ALGOS by :func:`register_algorithms`.
+PROJECT_ALGOS = {"ppo_lagrangian": "agents.learners.lagrangian:PPOLagrangian"}
+
+
+def register_algorithms() -> dict[str, type]:
+    """rl_zoo3's ``ALGOS`` mapping with the project's learners added (idempotent): what
+    ``--algo`` may name, here and in ``python -m rl_zoo3.train`` after this call."""
+    import importlib
+
+    from rl_zoo3.utils import ALGOS
+
+    for name, dotted in PROJECT_ALGOS.items():
+        if name not in ALGOS:
+            module, attr = dotted.split(":")
+            ALGOS[name] = getattr(importlib.import_module(module), attr)
+    return ALGOS
+
+
+def hyperparams_file(algo: str) -> Path:
+    """``agents/hyperparams/<algo>.yml``."""
+    return Path(__file__).parent / "hyperparams" / f"{algo}.yml"
+
+
+def _algorithm_keywords(cls: type) -> set[str]:
+    """Keyword arguments of an SB3 algorithm class and its bases (the constructor's own
+    arguments, env/seed/verbosity/device left out: the experiment sets them)."""
+    import inspect
+
+    names: set[str] = set()
+    for klass in cls.__mro__:
+        init = klass.__dict__.get("__init__")
+        if init is None:
+            continue
+        for p in inspect.signature(init).parameters.values():
+            if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY):
+                names.add(p.name)
+    return names - {"self", "env", "seed", "verbose", "device", "tensorboard_log",
+                    "_init_setup_model", "supported_action_spaces"}
+
+
+def algo_hyperparams(algo: str, env_id: str, overrides: Mapping[str, Any] | None = None,
+                     path: str | Path | None = None) -> dict[str, Any]:
+    """The YAML entry of ``env_id`` for ``algo`` updated by ``overrides``, checked.
+
+    PPO goes through :func:`agents.ppo.resolve_hyperparams` (ranges of its keys); any
+    other algorithm of rl_zoo3's ALGOS (the project's learners included) is checked
+    against its constructor's keywords.
+
+    Raises
+    ------
+    TypeError
+        For an override that is not a key of the algorithm or of the zoo.
+    ValueError
+        For an unknown algorithm, a missing entry or an unknown key in the file.
+    """
+    from agents.ppo import _check_env_wrapper, resolve_hyperparams
+
+    algos = register_algorithms()
+    check_choice("algo", algo, sorted(algos))
+    file = hyperparams_file(algo) if path is None else Path(path)
+    if algo == "ppo":
+        return resolve_hyperparams(env_id, dict(overrides) if overrides else None, file)
+    if not file.is_file():
+        raise ValueError(f"algo: no hyperparameter file {file} for {algo!r}")
+    import yaml
+
+    table = yaml.safe_load(file.read_text())
+    if env_id not in table:
+        raise ValueError(f"no hyperparameters for env_id {env_id!r} in {file} "
+                         f"(has {sorted(table)})")
+    allowed = _algorithm_keywords(algos[algo]) | ZOO_META_KEYS
+    hp = dict(table[env_id])
+    unknown = set(overrides or {}) - allowed
+    if unknown:
+        raise TypeError(f"unknown hyperparameters {sorted(unknown)} for {algo}")
+    hp.update(overrides or {})
+    unknown = set(hp) - allowed
+    if unknown:
+        raise ValueError(f"unknown keys {sorted(unknown)} for {algo} / {env_id!r} in {file}")
+    _check_env_wrapper(hp.get("env_wrapper"))
+    for key in ("n_envs", "n_timesteps", "batch_size", "buffer_size", "learning_starts"):
+        if key in hp:
+            hp[key] = check_int(key, hp[key], 1 if key != "learning_starts" else 0)
+    return hp
+
+
+def _experiment_class() -> type:
+    """:class:`OffshoreExperiment`, defined on first use (rl_zoo3 imports optuna, torch)."""
+    global _EXPERIMENT
+    if _EXPERIMENT is not None:
+        return _EXPERIMENT
+    from rl_zoo3.exp_manager import ExperimentManager
+    from rl_zoo3.utils import ALGOS
+    from stable_baselines3.common.callbacks import CheckpointCallback
+    from stable_baselines3.common.vec_env import VecFrameStack
+
+    from agents.ppo import ScaledObservation, _policy_kwargs, make_env
+
+    class OffshoreExperiment(ExperimentManager):
+        """rl_zoo3's ExperimentManager on the native batched vector env of offshore-gym.
+
+        What the zoo does is kept (reading the YAML and the overrides, schedules, action
+        noise, VecNormalize / frame stacking when a YAML asks, the evaluation callback and
+        its best model, checkpoints every ``save_freq`` steps, the saved config, args and
+        command); five methods differ:
+
+        * ``create_envs``: ``gymnasium.make_vec(env_id, n, vectorization_mode=
+          "vector_entry_point")`` behind :class:`~offshore_gym.envs.SB3VecEnvAdapter`
+          (one batched numba step for all sub-envs, episode statistics as VecMonitor
+          records them) instead of a DummyVecEnv of single envs, risk shaping on the
+          training env, the evaluation env seeded apart (seed + EVAL_SEED_OFFSET);
+        * ``_preprocess_hyperparams``: ``policy_kwargs`` parsed by the whitelist of
+          :func:`agents.loading.parse_policy_kwargs` (the zoo would ``eval`` it), and the
+          ``ScaleObservation`` env_wrapper realised as the policy's first layer
+          (:class:`agents.ppo.ScaledObservation`, same scales): the saved model takes raw
+          observations, as every other controller of the project;
+        * ``create_callbacks``: the checkpoints go to ``<out>/checkpoints/<algo>_<n>_steps
+          .zip``; the project's progress bar replaces the zoo's rich one;
+        * ``_load_pretrained_agent`` (``trained_agent``, the resume): the weights only
+          (``set_parameters``, torch tensors), never unpickling the checkpoint;
+        * the folders: ``save_path`` is ``out`` itself, the zoo's config/args/command in
+          ``out/<env_id>/`` (its ``params_path`` layout).
+        """
+
+        def __init__(self, *args: Any, out: Path, risk_shaping: dict[str, Any] | None,
+                     resumed_steps: int = 0, **kwargs: Any) -> None:
+            super().__init__(*args, **kwargs)
+            self.save_path = str(out)
+            self.params_path = str(out / self.env_name)
+            self.risk_shaping = risk_shaping
+            self.resumed_steps = resumed_steps
+            self.gamma = 0.99
+
+        def _preprocess_hyperparams(self, hyperparams: dict[str, Any]) -> Any:
+            hyperparams = dict(hyperparams)
+            self.gamma = float(hyperparams.get("gamma", 0.99))
+            policy_kwargs = _policy_kwargs(hyperparams.get("policy_kwargs"))
+            if hyperparams.pop("env_wrapper", None):  # ScaleObservation (checked before)
+                from offshore_gym.integrations.wrappers import observation_scale
+
+                env = gym.make(self.env_name.gym_id, **self.env_kwargs)
+                try:
+                    scale = [float(v) for v in observation_scale(env.unwrapped.task)]
+                finally:
+                    env.close()
+                policy_kwargs.setdefault("features_extractor_class", ScaledObservation)
+                policy_kwargs.setdefault("features_extractor_kwargs", {"scale": scale})
+            hyperparams["policy_kwargs"] = policy_kwargs
+            return super()._preprocess_hyperparams(hyperparams)
+
+        def create_envs(self, n_envs: int, eval_env: bool = False, no_log: bool = False) -> Any:
+            kwargs = self.eval_env_kwargs if eval_env else self.env_kwargs
+            env = make_env(self.env_name.gym_id, n_envs, kwargs,
+                           None if eval_env else self.risk_shaping, self.gamma)
+            env.seed(self.seed + (EVAL_SEED_OFFSET if eval_env else 0))
+            if self.vec_env_wrapper is not None:
+                env = self.vec_env_wrapper(env)
+            env = self._maybe_normalize(env, eval_env)
+            if self.frame_stack is not None:
+                env = VecFrameStack(env, self.frame_stack)
+            return env
+
+        def create_callbacks(self) -> None:
+            self.show_progress = False
+            super().create_callbacks()
+            for cb in self.callbacks:
+                if isinstance(cb, CheckpointCallback):
+                    cb.save_path = str(Path(self.save_path) / "checkpoints")
+                    cb.name_prefix = self.algo
+                    cb.verbose = 0
+
+        def _load_pretrained_agent(self, hyperparams: dict[str, Any], env: Any) -> Any:
+            model = ALGOS[self.algo](env=env, seed=self.seed, verbose=self.verbose,
+                                     device=self.device, **hyperparams)
+            model.set_parameters(self.trained_agent, exact_match=True, device=self.device)
+            model.num_timesteps = self.resumed_steps
+            model.set_random_seed(self.seed + self.resumed_steps)
+            return model
+
+    _EXPERIMENT = OffshoreExperiment
+    return OffshoreExperiment
+
+
+_EXPERIMENT: type | None = None
+
+
+def train_algorithm(
+    algo: str = "ppo",
+    env_id: str = "OffshoreCrane-v0",
+    timesteps: int | None = None,
+    seed: int = 0,
+    out_dir: str | Path = "runs/ppo",
+    risk_shaping: dict[str, Any] | None = None,
+    *,
+    hyperparams: Mapping[str, Any] | None = None,
+    hyperparams_path: str | Path | None = None,
+    env_kwargs: Mapping[str, Any] | None = None,
+    eval_freq: int = 20_000,
+    n_eval_episodes: int = 8,
+    checkpoint_freq: int = 50_000,
+    progress: bool = True,
+    verbose: int = 0,
+) -> Any:
+    """Train ``algo`` through rl_zoo3's experiment manager; write the run to ``out_dir``.
+
+    Parameters
+    ----------
+    algo : str
+        A key of rl_zoo3's ALGOS (``ppo``, ``sac``, ``td3``, ...) or of
+        :data:`PROJECT_ALGOS` (``ppo_lagrangian``); its YAML is
+        ``agents/hyperparams/<algo>.yml`` unless ``hyperparams_path``.
+    env_id : str
+        A registered offshore env id with an entry in that file.
+    timesteps : int, optional
+        Total environment steps (default: the file's ``n_timesteps``).  A run that resumes
+        from ``out_dir/checkpoints`` goes on to this total (none if already past it).
+    seed : int
+        Seed of the algorithm, torch and the training env (the evaluation env uses
+        ``seed + EVAL_SEED_OFFSET``).
+    risk_shaping : dict, optional
+        Keyword arguments of :class:`agents.shaping.RiskShapingVecEnv` on the training env
+        (``gamma`` defaults to the algorithm's); the evaluation env is not shaped.
+    hyperparams : mapping, optional
+        Overrides of the file's entry (the zoo's ``--hyperparams``).
+    env_kwargs : mapping, optional
+        Constructor arguments of the training and evaluation envs.
+    eval_freq, checkpoint_freq : int
+        Periods in total timesteps (the zoo's ``--eval-freq`` / ``--save-freq``).
+    n_eval_episodes : int
+        Episodes per evaluation (on ``min(n_eval_episodes, 8)`` batched envs).
+    progress : bool
+        tqdm bar; the zoo's console notes go to stderr (dropped without a bar).
+    verbose : int
+        SB3 verbosity.
+
+    Returns
+    -------
+    The trained model (its ``num_timesteps`` is the total reached).
+
+    Files
+    -----
+    ``model.zip``, ``best_model.zip`` and ``evaluations.npz`` (the zoo's EvalCallback),
+    ``checkpoints/<algo>_<n>_steps.zip`` and ``identity.json``, ``<env_id>/config.yml``,
+    ``args.yml``, ``command.txt`` (the zoo's record), ``config.yml`` (the resolved
+    configuration: env kwargs, risk shaping, policy kwargs, versions, the checkpoint
+    resumed from), ``seed.txt``, ``command.txt`` (the command line and the equivalent
+    call), ``learning_curve.csv/png``.
+    """
+    import argparse
+    import contextlib
+    import io
+    import sys
+    import warnings
+
+    from stable_baselines3.common.callbacks import CallbackList, EvalCallback
+
+    from agents.ppo import (
+        _check_identity,
+        _Curve,
+        _final_evaluation,
+        _identity,
+        _latest_checkpoint,
+        _Progress,
+        _read_curve,
+        _write_curve,
+        _write_identity,
+    )
+    from offshore_gym.cli.output import atomic_path
+
+    seed = check_int("seed", seed, 0)
+    eval_freq = check_int("eval_freq", eval_freq, 1)
+    checkpoint_freq = check_int("checkpoint_freq", checkpoint_freq, 1)
+    n_eval_episodes = check_int("n_eval_episodes", n_eval_episodes, 1)
+    overrides = dict(hyperparams or {})
+    hp = algo_hyperparams(algo, env_id, overrides, hyperparams_path)
+    overrides = {k: hp[k] for k in overrides}  # as checked (1e5 -> 100000)
+    total = check_int("timesteps", hp["n_timesteps"] if timesteps is None else timesteps, 1)
+    file = hyperparams_file(algo) if hyperparams_path is None else Path(hyperparams_path)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    ckpt_dir = out / "checkpoints"
+    env_kwargs = dict(env_kwargs or {})
+    set_torch_threads(1)  # after numba's pool has started: its start resets torch's count
+
+    identity = _identity(env_id, seed, hp, env_kwargs, risk_shaping, algo=algo)
+    resumed = _latest_checkpoint(ckpt_dir, algo) if ckpt_dir.is_dir() else None
+    if resumed is not None:
+        _check_identity(ckpt_dir, identity)
+    start = 0 if resumed is None else resumed[1]
+    remaining = total - start
+    # what the zoo's own train.py would have parsed (saved as <env_id>/args.yml)
+    args = argparse.Namespace(
+        algo=algo, env=env_id, seed=seed, n_timesteps=total, conf_file=str(file),
+        hyperparams=overrides or None, env_kwargs={k: repr(v) for k, v in env_kwargs.items()},
+        eval_freq=eval_freq, eval_episodes=n_eval_episodes, save_freq=checkpoint_freq,
+        trained_agent="" if resumed is None else str(resumed[0]), log_folder=str(out),
+        device="cpu", vec_env="offshore_gym native vector env (SB3VecEnvAdapter)",
+        risk_shaping=None if not risk_shaping else {k: repr(v) for k, v in
+                                                   risk_shaping.items()})
+    exp = _experiment_class()(
+        args, algo, env_id, str(out), out=out, risk_shaping=risk_shaping,
+        resumed_steps=start, n_timesteps=max(remaining, 1), eval_freq=eval_freq,
+        n_eval_episodes=n_eval_episodes, save_freq=checkpoint_freq,
+        hyperparams=overrides or None, env_kwargs=env_kwargs,
+        trained_agent=args.trained_agent, seed=seed, verbose=verbose,
+        n_eval_envs=min(n_eval_episodes, 8), device="cpu", config=str(file))
+    notes = sys.stderr if progress else io.StringIO()  # the zoo prints; stdout stays ours
+    with contextlib.redirect_stdout(notes):
+        model, _ = exp.setup_experiment()
+    _write_identity(ckpt_dir, identity)
+    eval_cb = next(cb for cb in exp.callbacks if isinstance(cb, EvalCallback))
+    _write_run_record(out, _run_config(algo, env_id, seed, total, hp, model, env_kwargs,
+                                       risk_shaping, exp, resumed), overrides or None)
+
+    rows = _read_curve(out / "learning_curve.csv") if resumed is not None else []
+    rows = [r for r in rows if float(r["timesteps"]) <= start]
+    callbacks = [*exp.callbacks, _Curve(rows, eval_cb)]
+    if progress:
+        callbacks.append(_Progress(total, start, algo.upper()))
+    try:
+        if remaining > 0:
+            with warnings.catch_warnings(), contextlib.redirect_stdout(notes):
+                # the eval env is deliberately not shaped (it reports the task's return)
+                warnings.filterwarnings("ignore", "Training and eval env are not of the same type")
+                model.learn(total_timesteps=remaining, callback=CallbackList(callbacks),
+                            reset_num_timesteps=resumed is None)
+            _final_evaluation(model, eval_cb.eval_env, rows, n_eval_episodes)
+    finally:
+        # also on Ctrl-C / SIGTERM: a checkpoint at the steps reached (at the end too, so
+        # that a later --resume with more --timesteps continues from there), the model and
+        # the curve
+        final = ckpt_dir / f"{algo}_{model.num_timesteps}_steps.zip"
+        if model.num_timesteps > start and not final.exists():
+            with atomic_path(final) as tmp:
+                model.save(tmp)
+        with atomic_path(out / "model.zip") as tmp:
+            model.save(tmp)
+        _write_curve(rows, out, f"{algo.upper()} on {env_id}, seed {seed}")
+        model.get_env().close()
+        eval_cb.eval_env.close()
+    return model
+
+
+def _run_config(algo: str, env_id: str, seed: int, total: int, hp: dict[str, Any],
+                model: Any, env_kwargs: dict[str, Any], risk_shaping: dict[str, Any] | None,
+                exp: Any, resumed: tuple[Path, int] | None) -> dict[str, Any]:
+    """The resolved configuration written to ``config.yml`` (safe YAML; the zoo's own,
+    unprocessed record is ``<env_id>/config.yml``)."""
+    import numpy as np
+    import stable_baselines3
+    import torch
+
+    import offshore_gym
+
+    return {
+        "algo": algo, "env_id": env_id, "seed": seed, "timesteps": total,
+        "hyperparams": dict(hp),
+        "resolved_policy_kwargs": repr(model.policy_kwargs),
+        "env_kwargs": {k: repr(v) for k, v in env_kwargs.items()},
+        "risk_shaping": None if not risk_shaping else {
+            k: (getattr(v, "__qualname__", repr(v)) if callable(v) else v)
+            for k, v in risk_shaping.items()},
+        "engine": f"rl_zoo3 {__import__('rl_zoo3').__version__} ExperimentManager "
+                  "(OffshoreExperiment: native batched vector env)",
+        "eval_freq": exp.eval_freq * exp.n_envs, "n_eval_episodes": exp.n_eval_episodes,
+        "checkpoint_freq": exp.save_freq * exp.n_envs if exp.save_freq > 0 else None,
+        "resumed_from": None if resumed is None else str(resumed[0]),
+        "versions": {"offshore_gym": offshore_gym.__version__,
+                     "stable_baselines3": stable_baselines3.__version__,
+                     "rl_zoo3": __import__("rl_zoo3").__version__,
+                     "torch": str(torch.__version__), "gymnasium": gym.__version__,
+                     "numpy": np.__version__},
+    }
+
+
+def _write_run_record(out: Path, config: dict[str, Any],
+                      overrides: dict[str, Any] | None) -> None:
+    """config.yml, seed.txt and command.txt (the command line and the equivalent call)."""
+    import shlex
+    import sys
+
+    import yaml
+
+    from offshore_gym.cli.output import atomic_write_text
+
+    atomic_write_text(out / "config.yml", yaml.safe_dump(config, sort_keys=False))
+    atomic_write_text(out / "seed.txt", f"{config['seed']}\n")
+    call = (f"agents.training.train_algorithm(algo={config['algo']!r}, "
+            f"env_id={config['env_id']!r}, timesteps={config['timesteps']}, "
+            f"seed={config['seed']}, out_dir={str(out)!r}, "
+            f"risk_shaping={config['risk_shaping']!r}, hyperparams={overrides!r}, "
+            f"env_kwargs={config['env_kwargs']!r})")
+    atomic_write_text(out / "command.txt",
+                      shlex.join([sys.executable, *sys.argv]) + "\n" + call + "\n")
 
 
 class StepTimer:

@@ -43,6 +43,7 @@ __all__ = [
     "LOCK_NAME",
     "TMP_MARK",
     "MANIFEST_NAME",
+    "RESUME_EXTENDS",
     "RunFolder",
     "RunFolderError",
     "atomic_write_bytes",
@@ -172,13 +173,24 @@ def _names(folder: Path) -> list[str]:
     return sorted(out)
 
 
+#: Options of a subcommand that ``--resume`` may change because they extend the run rather
+#: than redefine it: ``train --timesteps`` is the total to reach, and a training resumed
+#: from its checkpoints goes on to a larger one (as rl_zoo3 continues a trained agent).
+RESUME_EXTENDS: dict[str, frozenset[str]] = {"train": frozenset({"timesteps"})}
+
+
 def _identity_differences(old: dict[str, Any], new: dict[str, Any]) -> list[str]:
-    diffs = []
-    for key in ("subcommand", "config_hash"):
-        if old.get(key) != new.get(key):
-            diffs.append(key)
+    extends = RESUME_EXTENDS.get(str(new.get("subcommand")), frozenset())
     o, n = old.get("config") or {}, new.get("config") or {}
-    fields = [k for k in sorted(set(o) | set(n)) if o.get(k) != n.get(k)]
+    diffs = ["subcommand"] if old.get("subcommand") != new.get("subcommand") else []
+    if extends and "config" in old:  # the hash of the options that define the result
+        same = (config_hash({k: v for k, v in o.items() if k not in extends})
+                == config_hash({k: v for k, v in n.items() if k not in extends}))
+    else:
+        same = old.get("config_hash") == new.get("config_hash")
+    if not same:
+        diffs.append("config_hash")
+    fields = [k for k in sorted(set(o) | set(n)) if o.get(k) != n.get(k) and k not in extends]
     shown = [f"{k}: {o.get(k, '(absent)')!r} -> {n.get(k, '(absent)')!r}" for k in fields]
     return shown or diffs
 

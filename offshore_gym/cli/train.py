@@ -1,9 +1,10 @@
-"""``offshore-gym train``: train PPO on an offshore environment.
+"""``offshore-gym train``: train a policy on an offshore environment through rl-zoo3.
 
 Parses the options into an ``agents.training.TrainingConfig``, calls
 ``agents.training.run_training`` (named by the dotted string :data:`LIBRARY`: the core never
-imports ``agents``) and formats its result.  Shipping a trained model into
-``agents/policies`` is ``agents.training.ship``.
+imports ``agents``) and formats its result.  The training itself is rl_zoo3's
+ExperimentManager on the native batched vector env (``agents.training.train_algorithm``).
+Shipping a trained model into ``agents/policies`` is ``agents.training.ship``.
 
 Register in :data:`offshore_gym.cli.app.SUBCOMMANDS` as ``"offshore_gym.cli.train"``.
 """
@@ -31,21 +32,24 @@ __all__ = ["LIBRARY", "add_parser", "env_physics", "format_text", "run"]
 #: The library function behind the command (resolved at run time).
 LIBRARY = "agents.training:run_training"
 CONFIG = "agents.training:TrainingConfig"
-HYPERPARAMS = "agents.ppo:resolve_hyperparams"
+HYPERPARAMS = "agents.training:algo_hyperparams"
 
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """The ``train`` parser."""
     p = add_subparser(
-        subparsers, "train", help="train a PPO policy (stable-baselines3)",
+        subparsers, "train", help="train a policy (rl-zoo3 / stable-baselines3)",
         description=(
-            "Train PPO on the native vector env with the hyperparameters of\n"
-            "agents/hyperparams/ppo.yml (rl-baselines3-zoo layout), optionally with risk\n"
-            "shaping. Writes model.zip, config.yml, seed.txt, command.txt, the learning curve\n"
-            "(CSV, PNG), evaluations, checkpoints and timing.json (wall time and the share\n"
-            "spent in the env's step_wait) to --out; resumes from the latest checkpoint\n"
-            "there with --resume (--out is required; the checkpoints must come from the same\n"
-            "configuration, a corrupt newest one is skipped with a warning). --set/--sigma/\n"
+            "Train --algo (default PPO) with rl_zoo3's ExperimentManager and the\n"
+            "hyperparameters of agents/hyperparams/<algo>.yml (rl-baselines3-zoo layout) on\n"
+            "the native batched vector env, optionally with risk shaping. Writes model.zip,\n"
+            "config.yml, seed.txt, command.txt, the zoo's record (<env>/config.yml, args.yml,\n"
+            "command.txt), the learning curve (CSV, PNG), evaluations, checkpoints and\n"
+            "timing.json (wall time and the share spent in the env's step_wait) to --out;\n"
+            "--resume continues from the latest checkpoint there to --timesteps in total\n"
+            "(which may be larger than before: more steps extend the run; --out is\n"
+            "required; the checkpoints must come from the same configuration, a corrupt\n"
+            "newest one is skipped with a warning). --set/--sigma/\n"
             "--noise change the physics of the training and evaluation envs (default: the\n"
             "env's own). Ctrl-C or SIGTERM saves the model, the curve, timing.json and a\n"
             "checkpoint to resume from (exit 130/143).\n"
@@ -54,9 +58,13 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
             "and reads only the files you name. rl_zoo3.enjoy and PPO.load unpickle:\n"
             "use them only on files you made."),
     )
+    p.add_argument("--algo", default="ppo",
+                   help="an algorithm of rl_zoo3 with a file agents/hyperparams/<algo>.yml "
+                        "(ppo, sac, td3) or a project learner (ppo_lagrangian); default ppo")
     p.add_argument("--env", default="OffshoreCrane-v0", help="environment id")
     p.add_argument("--timesteps", type=positive_int, default=None,
-                   help="total environment steps (default: n_timesteps of the file)")
+                   help="total environment steps (default: n_timesteps of the file); with "
+                        "--resume the total to reach, so a larger value extends the run")
     p.add_argument("--hyperparams", default=None, metavar="JSON",
                    help='overrides of the file, e.g. \'{"n_envs": 8, "n_steps": 128}\'')
     p.add_argument("--risk", choices=["lsl", "table"], default=None,
@@ -109,12 +117,15 @@ def run(args: argparse.Namespace) -> dict:
     if hp is not None and not isinstance(hp, dict):
         raise UsageError(f"--hyperparams must be a JSON object, got {args.hyperparams!r}")
     try:  # checked before anything is built (ranges named by key)
-        load(HYPERPARAMS)(args.env, hp)
+        load(HYPERPARAMS)(args.algo, args.env, hp)
     except (TypeError, ValueError) as exc:
-        raise UsageError(f"--hyperparams: {exc}") from None
+        text = str(exc)
+        name = ("--algo" if text.startswith("algo") else
+                "--env" if text.startswith("no hyperparameters for env_id") else "--hyperparams")
+        raise UsageError(f"{name}: {exc}") from None
     seed, _ = resolve_seed(args)
     config = load(CONFIG)(
-        env_id=args.env, out=Path(args.out), timesteps=args.timesteps, seed=seed,
+        algo=args.algo, env_id=args.env, out=Path(args.out), timesteps=args.timesteps, seed=seed,
         hyperparams=hp, risk=args.risk, risk_table=args.risk_table, kappa=args.kappa,
         risk_mode=args.risk_mode, eval_freq=args.eval_freq,
         checkpoint_freq=args.checkpoint_freq, numba_threads=args.numba_threads,
@@ -126,7 +137,8 @@ def format_text(result: dict) -> str:
     """Steps, timing and the files written."""
     status = "" if result["completed"] else " [INTERRUPTED: model and curve saved]"
     t = result["timing"]
-    return (f"PPO on {result['env_id']} (seed {result['seed']}): {result['timesteps']} steps"
+    return (f"{result['algo'].upper()} on {result['env_id']} (seed {result['seed']}): "
+            f"{result['timesteps']} steps"
             f"{status}\nwall {t['wall_seconds']:.0f} s, env step share {t['env_share']:.1%} "
             "(training and evaluation envs)\n"
             f"wrote to {result['out']}: " + ", ".join(result["files"]))

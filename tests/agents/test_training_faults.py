@@ -218,3 +218,38 @@ def test_kill_9_during_training_leaves_a_folder_that_resumes_to_completion(tmp_p
     assert (out / "model.zip").is_file() and (out / "timing.json").is_file()
     timing = json.loads((out / "timing.json").read_text())
     assert timing[-1]["completed"] is True and timing[-1]["timesteps"] >= 16384
+
+
+def test_resume_to_more_timesteps_extends_the_run(tmp_path, capsys):
+    """--timesteps is the total to reach, not part of a training run's identity: --resume
+    with a larger value continues from the run's last checkpoint (written at its end) to
+    the new total; another seed or other hyperparameters are still refused."""
+    import csv
+
+    from offshore_gym.cli.app import main
+
+    out = tmp_path / "run"
+    base = ["train", "--out", str(out), "--seed", "4", "--checkpoint-freq", "1e5",
+            "--eval-freq", "1e5", "--hyperparams", json.dumps(TINY), "--json", "-q"]
+    assert main([*base, "--timesteps", "256"]) == 0
+    first = json.loads(capsys.readouterr().out)
+    assert first["timesteps"] == 256 and "checkpoints/ppo_256_steps.zip" in first["files"]
+
+    assert main([*base, "--timesteps", "512", "--resume"]) == 0
+    second = json.loads(capsys.readouterr().out)
+    assert second["completed"] and second["timesteps"] == 512
+    cfg = yaml.safe_load((out / "config.yml").read_text())
+    assert cfg["resumed_from"].endswith("ppo_256_steps.zip") and cfg["timesteps"] == 512
+    rows = list(csv.DictReader(open(out / "learning_curve.csv")))
+    # 2 envs x 64 steps per rollout: the first run's two rollouts, then the resumed two
+    assert [int(r["timesteps"]) for r in rows if r["kind"] == "train"] == [128, 256, 384, 512]
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["completed"] is True and manifest["identity"]["config"]["timesteps"] == 512
+    timing = json.loads((out / "timing.json").read_text())
+    assert [t["timesteps"] for t in timing] == [256, 512]
+
+    assert main([*base, "--timesteps", "1024", "--resume", "--seed", "5"]) == 2
+    assert "seed: 4 -> 5" in capsys.readouterr().err
+    other = [a if a != json.dumps(TINY) else json.dumps({**TINY, "n_epochs": 2}) for a in base]
+    assert main([*other, "--timesteps", "1024", "--resume"]) == 2
+    assert "hyperparams" in capsys.readouterr().err
