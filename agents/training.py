@@ -268,15 +268,19 @@ def algo_hyperparams(algo: str, env_id: str, overrides: Mapping[str, Any] | None
     TypeError
         For an override that is not a key of the algorithm or of the zoo.
     ValueError
-        For an unknown algorithm, a missing entry or an unknown key in the file.
+        For an unknown algorithm, a missing entry or an unknown key in the file, or a
+        ``policy_kwargs`` outside the whitelist of :func:`agents.loading.parse_policy_kwargs`
+        (the zoo would ``eval`` it).
     """
-    from agents.ppo import _check_env_wrapper, resolve_hyperparams
+    from agents.ppo import _check_env_wrapper, _policy_kwargs, resolve_hyperparams
 
     algos = register_algorithms()
     check_choice("algo", algo, sorted(algos))
     file = hyperparams_file(algo) if path is None else Path(path)
     if algo == "ppo":
-        return resolve_hyperparams(env_id, dict(overrides) if overrides else None, file)
+        hp = resolve_hyperparams(env_id, dict(overrides) if overrides else None, file)
+        _policy_kwargs(hp.get("policy_kwargs"))  # the whitelist, before anything is built
+        return hp
     if not file.is_file():
         raise ValueError(f"algo: no hyperparameter file {file} for {algo!r}")
     import yaml
@@ -295,6 +299,7 @@ def algo_hyperparams(algo: str, env_id: str, overrides: Mapping[str, Any] | None
     if unknown:
         raise ValueError(f"unknown keys {sorted(unknown)} for {algo} / {env_id!r} in {file}")
     _check_env_wrapper(hp.get("env_wrapper"))
+    _policy_kwargs(hp.get("policy_kwargs"))
     for key in ("n_envs", "n_timesteps", "batch_size", "buffer_size", "learning_starts"):
         if key in hp:
             hp[key] = check_int(key, hp[key], 1 if key != "learning_starts" else 0)

@@ -103,3 +103,77 @@ def test_zoo_trains_from_the_project_yaml(algo, tmp_path):
         rep = evaluate(policy, "OffshoreCrane-v0", n_episodes=2, seed=0, horizon_steps=20,
                        batch_size=2)
         assert np.isfinite(rep.mean_return)
+
+
+# --- offshore-gym train: rl_zoo3's ExperimentManager on the native vector env -------------
+TINY_FRONT = {  # hyperparameter overrides of agents.training.train_algorithm per algorithm
+    "sac": {"learning_starts": 64, "batch_size": 32, "policy_kwargs": "dict(net_arch=[8])"},
+    "td3": {"learning_starts": 64, "batch_size": 32, "policy_kwargs": "dict(net_arch=[8])"},
+    "ppo_lagrangian": {"n_envs": 2, "n_steps": 64, "batch_size": 64, "n_epochs": 1,
+                       "policy_kwargs": "dict(net_arch=[8])"},
+}
+FRONT_ENV = {"sac": "OffshoreCrane-v0", "td3": "OffshoreCrane-v0",
+             "ppo_lagrangian": "OffshoreCraneLimitedTagline-v1"}
+
+
+def _adapter_under(venv):
+    from offshore_gym.envs import SB3VecEnvAdapter
+
+    while not isinstance(venv, SB3VecEnvAdapter):
+        venv = venv.venv
+    return venv
+
+
+@pytest.mark.parametrize("algo", ["sac", "td3", "ppo_lagrangian"])
+def test_offshore_train_runs_the_zoo_experiment_on_the_batched_env(algo, tmp_path):
+    """`offshore-gym train --algo A` is rl_zoo3's ExperimentManager (the zoo's record is
+    written, the class comes from the zoo's ALGOS, the project's learner registered in it)
+    training on the native batched vector env with the scales as the first layer."""
+    from rl_zoo3.exp_manager import ExperimentManager
+    from rl_zoo3.utils import ALGOS
+
+    from agents.ppo import ScaledObservation
+    from agents.training import _experiment_class, train_algorithm
+
+    env_id = FRONT_ENV[algo]
+    model = train_algorithm(algo, env_id, 128, 0, tmp_path, hyperparams=TINY_FRONT[algo],
+                            env_kwargs={"max_episode_steps": 32}, eval_freq=10_000,
+                            n_eval_episodes=1, checkpoint_freq=10_000, progress=False)
+    assert issubclass(_experiment_class(), ExperimentManager)
+    assert type(model) is ALGOS[algo] and model.num_timesteps == 128
+    if algo == "ppo_lagrangian":
+        from agents.learners import PPOLagrangian
+
+        assert ALGOS["ppo_lagrangian"] is PPOLagrangian
+    assert _adapter_under(model.get_env()).num_envs == TINY_FRONT[algo].get("n_envs", 1)
+    policy = getattr(model.policy, "actor", model.policy)  # SAC / TD3: the actor's own
+    assert isinstance(policy.features_extractor, ScaledObservation)
+    zoo = yaml.unsafe_load((tmp_path / env_id / "config.yml").read_text())
+    assert dict(zoo)["policy_kwargs"] == TINY_FRONT[algo]["policy_kwargs"]  # as written
+    args = yaml.unsafe_load((tmp_path / env_id / "args.yml").read_text())
+    assert dict(args)["algo"] == algo and dict(args)["seed"] == 0
+    for name in ("model.zip", "config.yml", "command.txt", "learning_curve.csv",
+                 f"checkpoints/{algo}_128_steps.zip", f"{env_id}/command.txt"):
+        assert (tmp_path / name).is_file(), name
+
+
+def test_zoo_schedule_and_no_eval_of_policy_kwargs(tmp_path):
+    """The zoo turns "lin_<x>" into its linear schedule; a policy_kwargs string is parsed
+    by the whitelist (never handed to the zoo's eval): code in it is refused up front."""
+    from agents.loading import PolicyLoadError
+    from agents.training import algo_hyperparams, train_algorithm
+
+    tiny = {"n_envs": 2, "n_steps": 64, "batch_size": 64, "n_epochs": 1,
+            "policy_kwargs": "dict(net_arch=[8])", "learning_rate": "lin_1e-3"}
+    model = train_algorithm("ppo", "OffshoreCrane-v0", 128, 0, tmp_path, hyperparams=tiny,
+                            eval_freq=10_000, n_eval_episodes=1, progress=False)
+    assert model.lr_schedule(1.0) == pytest.approx(1e-3)
+    assert model.lr_schedule(0.25) == pytest.approx(2.5e-4)
+    target = tmp_path / "pwned"
+    evil = {"policy_kwargs": f"dict(a=__import__('os').system('touch {target}'))"}
+    for algo in ("ppo", "sac"):
+        with pytest.raises(PolicyLoadError):
+            algo_hyperparams(algo, "OffshoreCrane-v0", evil)
+    with pytest.raises(TypeError, match="unknown hyperparameters.*n_stepz"):
+        algo_hyperparams("sac", "OffshoreCrane-v0", {"n_stepz": 3})
+    assert not target.exists()
