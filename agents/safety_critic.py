@@ -77,11 +77,11 @@ def rollout_dataset(env_id: str, policy: Callable[[np.ndarray], Any], horizon: f
 
     n_envs = check_int("n_envs", n_envs, 1)
     n_steps = check_int("n_steps", n_steps, 1)
+    horizon = check_real("horizon", horizon, 0.0, low_open=True)  # before the env exists
     venv = gymnasium.make_vec(env_id, num_envs=n_envs, vectorization_mode="vector_entry_point",
                               **env_kwargs)
     task = venv.unwrapped.task
-    n_h = max(1, int(np.ceil(check_real("horizon", horizon, 0.0, low_open=True)
-                             / task.control_interval - 1e-9)))
+    n_h = max(1, int(np.ceil(horizon / task.control_interval - 1e-9)))
     obs, _ = venv.reset(seed=seed)
     rows_obs, rows_cost, rows_term, rows_trunc, rows_valid, rows_ep = [], [], [], [], [], []
     episode = np.arange(n_envs)

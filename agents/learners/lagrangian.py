@@ -19,6 +19,16 @@ Two constraints (``constraint``):
   the share of the last ``window`` finished episodes with a cost.
 * ``"rate"``: J_c = the mean per-step cost (the suite's cost rate), measured over the
   rollout.
+* ``"cvar"``: J_c = CVaR_beta of Z = max |alpha| over the scored part of an episode (rad;
+  beta = ``cvar_level``), the tail-risk constraint of Chow, Ghavamzadeh, Janson & Pavone
+  2017 ("Risk-Constrained Reinforcement Learning with Percentile Risk Criteria", JMLR 18)
+  in the Rockafellar & Uryasev 2000 form CVaR_beta(Z) = min_nu nu + E[(Z - nu)^+] /
+  (1 - beta).  The per-step cost is the increment of (M_t - nu)^+ / (1 - beta), M_t the
+  running max of |alpha| (0 before the scored window): it telescopes to exactly (Z -
+  nu)^+ / (1 - beta) per episode, spread over the steps that raise the maximum instead of
+  one terminal cost 1000 steps (gamma^1000 ~ 0) away.  nu is set at each dual step to
+  the empirical beta-quantile of the last ``window`` episodes' Z (the minimizer of the
+  R-U form), and J_c to the empirical CVaR of those episodes.
 
 Where Ray et al. fit a separate cost critic and combine advantages (A_r - lambda A_c) /
 (1 + lambda), this subclass folds the cost into the reward seen by PPO,
@@ -40,19 +50,29 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from offshore_gym.validators import check_choice, check_int, check_real
 
-__all__ = ["CONSTRAINTS", "CostPenaltyVecEnv", "PPOLagrangian", "check_budget"]
+__all__ = ["CONSTRAINTS", "CostPenaltyVecEnv", "PPOLagrangian", "check_budget",
+           "empirical_cvar"]
 
 #: The constraint forms.
-CONSTRAINTS = ("episode", "rate")
+CONSTRAINTS = ("episode", "rate", "cvar")
 
 
 def check_budget(budget: Any) -> float:
-    """The cost budget d in (0, 1] (a probability or a rate), else ValueError naming it."""
+    """The cost budget d in (0, 1] (a probability, a rate, or a CVaR of max |alpha| in rad),
+    else ValueError naming it."""
     d = check_real("budget", budget)
     if not 0.0 < d <= 1.0:
-        raise ValueError(f"budget must be in (0, 1] (an exceedance probability or cost rate), "
-                         f"got {budget!r}")
+        raise ValueError(f"budget must be in (0, 1] (an exceedance probability, cost rate or "
+                         f"CVaR in rad), got {budget!r}")
     return d
+
+
+def empirical_cvar(z: Any, level: float) -> tuple[float, float]:
+    """(VaR, CVaR) at ``level`` of the sample z: nu = the level-quantile and nu + mean((z -
+    nu)^+) / (1 - level), the Rockafellar-Uryasev form at its minimizer."""
+    z = np.asarray(z, dtype=np.float64)
+    nu = float(np.quantile(z, level))
+    return nu, nu + float(np.mean(np.maximum(z - nu, 0.0))) / (1.0 - level)
 
 
 class CostPenaltyVecEnv(VecEnvWrapper):
@@ -64,10 +84,13 @@ class CostPenaltyVecEnv(VecEnvWrapper):
     """
 
     def __init__(self, venv: VecEnv, constraint: str = "episode", window: int = 32,
-                 cost_start: int = 0) -> None:
+                 cost_start: int = 0, cvar_level: float = 0.9) -> None:
         super().__init__(venv)
         self.constraint = check_choice("constraint", constraint, CONSTRAINTS)
         self.cost_start = check_int("cost_start", cost_start, 0)
+        self.cvar_level = check_real("cvar_level", cvar_level, 0.0, 1.0, high_open=True)
+        self.nu = 0.0  # VaR estimate of the "cvar" constraint (rad)
+        self._max = np.zeros(self.num_envs)  # running max |alpha| of the scored window
         self._steps = np.zeros(self.num_envs, dtype=np.int64)
         self.lam = 0.0
         self._seen = np.zeros(self.num_envs, dtype=bool)  # episode had a cost already
@@ -78,6 +101,7 @@ class CostPenaltyVecEnv(VecEnvWrapper):
     def reset(self) -> np.ndarray:
         self._seen[:] = False
         self._steps[:] = 0
+        self._max[:] = 0.0
         return self.venv.reset()
 
     def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
@@ -90,18 +114,30 @@ class CostPenaltyVecEnv(VecEnvWrapper):
         if self.constraint == "episode":
             cost = raw * ~self._seen
             self._seen |= raw > 0
+        elif self.constraint == "cvar":
+            alpha = np.array([abs(float(i["state"][2])) for i in infos])
+            new = np.where(self._steps > self.cost_start, np.maximum(self._max, alpha),
+                           self._max)
+            cost = (np.maximum(new - self.nu, 0.0) - np.maximum(self._max - self.nu, 0.0)) / (
+                1.0 - self.cvar_level)
+            self._max = new
         else:
             cost = raw
         self.rollout_costs.extend(raw.tolist())
         for j in np.flatnonzero(done):
-            self.episodes.append(float(self._seen[j]))
+            self.episodes.append(float(self._max[j]) if self.constraint == "cvar"
+                                 else float(self._seen[j]))
             self._seen[j] = False
             self._steps[j] = 0
+            self._max[j] = 0.0
         shaped = (rew - self.lam * cost) / (1.0 + self.lam)
         return obs, shaped.astype(np.float32), done, infos
 
     def measured_cost(self) -> float | None:
-        """J_c of the constraint (None before any episode ends, for ``"episode"``)."""
+        """J_c of the constraint (None before any episode ends, for ``"episode"`` and
+        ``"cvar"``)."""
+        if self.constraint == "cvar":
+            return empirical_cvar(self.episodes, self.cvar_level)[1] if self.episodes else None
         if self.constraint == "episode":
             return float(np.mean(self.episodes)) if self.episodes else None
         return float(np.mean(self.rollout_costs)) if self.rollout_costs else None
@@ -117,7 +153,7 @@ class PPOLagrangian(PPO):
     budget : float
         d in (0, 1]: the largest acceptable episode exceedance probability (``"episode"``)
         or cost rate (``"rate"``).
-    constraint : {"episode", "rate"}
+    constraint : {"episode", "rate", "cvar"}
     lagrangian_lr : float
         eta of the dual ascent, >= 0 (per rollout).
     lagrangian_init : float
@@ -128,6 +164,8 @@ class PPOLagrangian(PPO):
         Steps at the start of each episode whose costs do not count (the suite's headline
         window starts at 50 s = 100 steps: the recovery from the start state is scored
         apart).
+    cvar_level : float
+        beta in [0, 1) of the ``"cvar"`` constraint (the budget is then in rad).
 
     Attributes
     ----------
@@ -138,13 +176,14 @@ class PPOLagrangian(PPO):
     def __init__(self, policy: Any, env: Any, *, budget: float = 0.05,
                  constraint: str = "episode", lagrangian_lr: float = 5.0,
                  lagrangian_init: float = 1.0, cost_window: int = 32, cost_start: int = 0,
-                 **kwargs: Any) -> None:
+                 cvar_level: float = 0.9, **kwargs: Any) -> None:
         self.budget = check_budget(budget)
         self.constraint = check_choice("constraint", constraint, CONSTRAINTS)
         self.lagrangian_lr = check_real("lagrangian_lr", lagrangian_lr, 0.0)
         self.lagrangian_init = check_real("lagrangian_init", lagrangian_init, 0.0)
         self.cost_window = check_int("cost_window", cost_window, 1)
         self.cost_start = check_int("cost_start", cost_start, 0)
+        self.cvar_level = check_real("cvar_level", cvar_level, 0.0, 1.0, high_open=True)
         self.lagrangian_trace: list[dict[str, float]] = []
         super().__init__(policy, env, **kwargs)
         if self.env is not None:
@@ -153,7 +192,8 @@ class PPOLagrangian(PPO):
     def _cost_wrapped(self, venv: VecEnv) -> CostPenaltyVecEnv:
         if isinstance(venv, CostPenaltyVecEnv):
             return venv
-        wrapped = CostPenaltyVecEnv(venv, self.constraint, self.cost_window, self.cost_start)
+        wrapped = CostPenaltyVecEnv(venv, self.constraint, self.cost_window, self.cost_start,
+                                    self.cvar_level)
         wrapped.lam = self.lagrangian_trace[-1]["lambda"] if self.lagrangian_trace else \
             self.lagrangian_init
         return wrapped
@@ -179,9 +219,11 @@ class PPOLagrangian(PPO):
         jc = env.measured_cost()
         if jc is not None:
             env.lam = max(0.0, env.lam + self.lagrangian_lr * (jc - self.budget))
+            if self.constraint == "cvar":
+                env.nu = empirical_cvar(env.episodes, self.cvar_level)[0]
         self.lagrangian_trace.append({"timesteps": float(self.num_timesteps),
                                       "cost": float("nan") if jc is None else jc,
-                                      "lambda": env.lam})
+                                      "lambda": env.lam, "nu": env.nu})
         self.logger.record("lagrangian/lambda", env.lam)
         if jc is not None:
             self.logger.record("lagrangian/cost", jc)

@@ -32,11 +32,11 @@ HYPERPARAMS_DIR = Path(__file__).resolve().parents[1] / "hyperparams"
 ALGOS: dict[str, tuple[str, str, tuple[str, ...]]] = {
     "ppo_lagrangian": ("agents.learners.lagrangian.PPOLagrangian", "ppo_lagrangian.yml",
                        ("budget", "constraint", "lagrangian_lr", "lagrangian_init",
-                        "cost_window", "cost_start")),
+                        "cost_window", "cost_start", "cvar_level")),
     "residual_ppo_lagrangian": ("agents.learners.lagrangian.PPOLagrangian",
                                 "residual_ppo_lagrangian.yml",
                                 ("budget", "constraint", "lagrangian_lr", "lagrangian_init",
-                                 "cost_window", "cost_start")),
+                                 "cost_window", "cost_start", "cvar_level")),
 }
 #: Learners acting through :class:`~agents.learners.residual.ResidualVecEnv` on the tuned
 #: LQR+ff, and their own keys (``residual_scale``: s of the correction; ``residual_base``:

@@ -296,3 +296,62 @@ def test_horizon_and_budget_of_the_learners_are_checked(tmp_path):
             train_learner("residual_ppo_lagrangian", TASK_ID, timesteps=64, out_dir=tmp_path,
                           overrides={"budget": bad, "n_envs": 2}, progress=False)
     assert not list(tmp_path.glob("model*"))
+
+
+class ScriptedAlpha(ScriptedCosts):
+    """ScriptedCosts whose infos carry a state with the scripted |alpha| of row t."""
+
+    def __init__(self, alphas, dones):
+        super().__init__(np.zeros_like(np.asarray(alphas)), dones)
+        self.alphas = np.asarray(alphas, dtype=np.float64)
+
+    def step_wait(self):
+        a = self.alphas[self.t]
+        obs, r, d, infos = super().step_wait()
+        for i, ai in zip(infos, a, strict=True):
+            i["state"] = np.array([0.0, 0.0, -ai, 0.0])
+        return obs, r, d, infos
+
+
+def test_cvar_cost_telescopes_to_the_episode_excess():
+    from agents.learners.lagrangian import empirical_cvar
+
+    rng = np.random.default_rng(3)
+    alphas = rng.uniform(0.0, 0.2, size=(12, 2))
+    dones = np.zeros((12, 2))
+    dones[5, 0] = dones[11, 0] = dones[11, 1] = 1
+    env = CostPenaltyVecEnv(ScriptedAlpha(alphas, dones), "cvar", window=8, cost_start=2,
+                            cvar_level=0.75)
+    env.nu, env.lam = 0.08, 1.0
+    env.reset()
+    shaped = np.array([env.step(np.zeros((2, 1)))[1] for _ in range(12)])
+    cost = 2.0 * shaped + 1.0  # r' = (-1 - lam c) / (1 + lam) with lam = 1
+    # env 0: episodes are rows 0-5 and 6-11; steps 1-2 of each are not scored
+    z = [alphas[2:6, 0].max(), alphas[8:12, 0].max(), alphas[2:12, 1].max()]
+    got = [-cost[0:6, 0].sum(), -cost[6:12, 0].sum(), -cost[:, 1].sum()]
+    np.testing.assert_allclose(got, np.maximum(np.array(z) - 0.08, 0.0) / 0.25, rtol=1e-5)
+    assert sorted(env.episodes) == pytest.approx(sorted(z))
+    sample = np.arange(1.0, 101.0)
+    nu, cv = empirical_cvar(sample, 0.9)
+    assert nu == pytest.approx(90.1) and cv == pytest.approx(95.5, rel=1e-3)  # top-10 mean
+    with pytest.raises(ValueError, match="cvar_level"):
+        CostPenaltyVecEnv(ScriptedAlpha(alphas, dones), "cvar", cvar_level=1.0)
+
+
+@pytest.mark.slow
+def test_zero_residual_scores_as_the_baseline_against_the_ppos(tmp_path):
+    from agents.learners.evaluate import compare_on_task
+    from agents.learners.residual import ResidualPolicy, base_controller
+
+    base, _ = base_controller("LimitedTagline")
+    zero = ResidualPolicy(base, FixedResidual([0.0, 0.0]), 1.0)
+    data = compare_on_task("LimitedTagline", {"zero_residual": zero}, tmp_path / "e.json",
+                           n_episodes=6, with_ppo=True)
+    # the same actions on the same episodes: the paired difference is exactly zero
+    steady = data["paired"]["zero_residual"]["nominal"]["steady"]
+    assert steady["difference"] == 0.0 and steady["only_a"] == steady["only_b"] == 0
+    p_base = data["headline"]["lqr_ff"]["p_alpha"]["estimate"]
+    for ref, by_plant in data["paired_vs_ppo"]["zero_residual"].items():
+        want = p_base - data["headline"][ref]["p_alpha"]["estimate"]
+        assert by_plant["nominal"]["difference"] == pytest.approx(want)
+    assert set(data["paired_vs_ppo"]["zero_residual"]) == {"ppo_s0", "ppo_s1", "ppo_s2"}

@@ -55,3 +55,20 @@ def test_save_load_roundtrip(tmp_path):
         SafetyCritic.load(tmp_path / "nothere")
     with pytest.raises(ValueError, match="scale"):
         SafetyCritic([1.0, -1.0])
+
+
+def test_rollout_dataset_bad_input():
+    from agents.safety_critic import rollout_dataset
+
+    def lqr_like(obs):
+        return np.zeros((obs.shape[0], 2), np.float32)
+
+    for h in (0.0, -5.0):
+        with pytest.raises(ValueError, match="horizon"):
+            rollout_dataset("OffshoreCraneLimitedTagline-v1", lqr_like, h, n_envs=2, n_steps=4)
+
+    def nan_policy(obs):
+        return np.full((obs.shape[0], 2), np.nan, np.float32)
+
+    with pytest.raises(FloatingPointError, match="non-finite"):
+        rollout_dataset("OffshoreCraneLimitedTagline-v1", nan_policy, 2.0, n_envs=2, n_steps=4)
