@@ -29,12 +29,16 @@ hardening Duffing oscillator X'' + 0.2 X' + X + X^3 = eps xi with eps^2 = 0.4 (l
 damping, white noise only) has the stationary Fokker-Planck density
 p ~ exp[-(2c/eps^2)(V^2/2 + X^2/2 + X^4/4)]; var X, var V = 1 and the thresholds b with
 P(|X| > b) = 1e-3, 1e-4 come from quadrature.  The mixture (from N(0, 0.01 I), RK4 at
-dt = 0.1, averaged over t in [30, 60] s) is run for component budgets 4 ... 64, fixed
-weights and the two weight updates of :mod:`analysis.lsl.weights`, and the errors of
-var X, var V and the two tail masses are printed with the wall time.
+dt = 0.1, averaged over t in [30, 60] s) is run for component budgets 4 ... 64 with the
+default options (the switch to the stationary mixture, :mod:`analysis.lsl.stationary`) and
+with the switch off (the plain split/merge propagation, fixed weights, and the two weight
+updates of :mod:`analysis.lsl.weights`), and the errors of var X, var V and the two tail
+masses are printed with the wall time, the switch time and the cost of the stationary fit.
+``--part lattice``: the same errors of the stationary mixture alone for lattice spans 3,
+3.5, 4 and widths 0.5, 0.7, 1 (how the defaults were chosen; a few seconds).
 
 Run: ``.venv/bin/python benchmarks/bench_lsl.py`` (parts 1 and 2, about 2-3 minutes on 2
-cores); ``--part duffing`` (about 8 minutes), ``--part speed``.
+cores); ``--part duffing`` (about 3 minutes), ``--part lattice``, ``--part speed``.
 """
 
 from __future__ import annotations
@@ -99,9 +103,8 @@ def _monte_carlo(params, forcing, mean, cov, n_paths, n_periods, cols, seed, dt=
     return snaps  # index k: t = k wave periods
 
 
-def duffing_convergence(budgets=(4, 8, 16, 32, 64), limits=(0.01, 0.3),
-                        schemes=(None, "galerkin", "fokker_planck")) -> None:
-    """Part 0: the stationary Duffing oscillator against its exact law (module docstring)."""
+def _duffing():
+    """The Duffing problem of part 0: (params, forcing, eps, exact var X, b(1e-3), b(1e-4))."""
     bp = BargeParams(mass=1.0, added_mass=0.0, c1=1.0, c2=0.0, c3=1.0, drag_coefficient=0.0,
                      radiation_damping=0.2)
     forcing = WaveForcing(wave_amplitude=0.0, wave_period=math.pi)
@@ -118,10 +121,28 @@ def duffing_convergence(budgets=(4, 8, 16, 32, 64), limits=(0.01, 0.3),
 
     b3 = brentq(lambda b: tail(b) - 1e-3, 0.5, 5.0)
     b4 = brentq(lambda b: tail(b) - 1e-4, 0.5, 5.0)
+    return bp, forcing, eps, var_x, b3, b4
+
+
+def _errors(mixtures, var_x, b3, b4) -> str:
+    c = np.mean([m.covariance() for m in mixtures], axis=0)
+    t3 = np.mean([m.tail_mass(0, b3) for m in mixtures]) / 1e-3
+    t4 = np.mean([m.tail_mass(0, b4) for m in mixtures]) / 1e-4
+    k = np.mean([m.n_components for m in mixtures])
+    return (f"{100 * (c[0, 0] / var_x - 1):+8.2f}%{100 * (c[1, 1] - 1):+8.2f}%"
+            f"{'x' + format(t3, '.2f'):>10}{'x' + format(t4, '.2f'):>10}{k:7.1f}")
+
+
+def duffing_convergence(budgets=(4, 8, 16, 32, 64),
+                        schemes=(None, "galerkin", "fokker_planck")) -> None:
+    """Part 0: the stationary Duffing oscillator against its exact law (module docstring)."""
+    from analysis.lsl.stationary import stationary_mixture
+
+    bp, forcing, eps, var_x, b3, b4 = _duffing()
     print(f"Duffing stationarity: exact var X = {var_x:.5f}, var V = 1, "
           f"b(1e-3) = {b3:.4f}, b(1e-4) = {b4:.4f}")
     print(f"{'options':<44}{'var X':>9}{'var V':>9}{'P(>b3)':>10}{'P(>b4)':>10}"
-          f"{'K':>7}{'wall [s]':>10}")
+          f"{'K':>7}{'wall [s]':>10}{'switch [s]':>11}{'fit [s]':>9}")
     init = GaussianMixture.single([0.0, 0.0], np.diag([0.01, 0.01]))
 
     def one(label, opts):
@@ -133,21 +154,39 @@ def duffing_convergence(budgets=(4, 8, 16, 32, 64), limits=(0.01, 0.3),
             return
         wall = time.perf_counter() - t
         sel = [m for tt, m in zip(res.times, res.mixtures, strict=True) if tt >= 30.0]
-        c = np.mean([m.covariance() for m in sel], axis=0)
-        t3 = np.mean([m.tail_mass(0, b3) for m in sel]) / 1e-3
-        t4 = np.mean([m.tail_mass(0, b4) for m in sel]) / 1e-4
-        k = np.mean([m.n_components for m in sel])
-        print(f"{label:<44}{100 * (c[0, 0] / var_x - 1):+8.2f}%{100 * (c[1, 1] - 1):+8.2f}%"
-              f"{'x' + format(t3, '.2f'):>10}{'x' + format(t4, '.2f'):>10}{k:7.1f}"
-              f"{wall:10.2f}", flush=True)
+        fit = ""
+        if opts.stationary:  # the cost of the stationary mixture alone, from the switch state
+            m = res.mixtures[0]
+            t = time.perf_counter()
+            stationary_mixture(bp, m.mean(), np.diag([0.4, 1.0]), eps,
+                               budget=opts.max_components, expectation="closed_form")
+            fit = f"{time.perf_counter() - t:9.3f}"
+        print(f"{label:<44}{_errors(sel, var_x, b3, b4)}{wall:10.2f}"
+              f"{res.stats['stationary_time']:11.1f}{fit}", flush=True)
 
-    one("single Gaussian", LSLOptions(dt=0.1, split_limit=math.inf))
-    for limit in limits:
-        for cap in budgets:
-            for scheme in schemes:
-                one(f"limit {limit}, cap {cap}, weights {scheme or 'fixed'}",
-                    LSLOptions(dt=0.1, split_limit=limit, max_components=cap,
-                               weight_update=scheme))
+    one("single Gaussian", LSLOptions(dt=0.1, split_limit=math.inf, stationary=False))
+    for cap in budgets:
+        one(f"default options, cap {cap}", LSLOptions(dt=0.1, max_components=cap))
+    for cap in budgets:
+        for scheme in schemes:
+            one(f"no switch, cap {cap}, weights {scheme or 'fixed'}",
+                LSLOptions(dt=0.1, max_components=cap, weight_update=scheme, stationary=False))
+
+
+def lattice_sweep(budgets=(4, 8, 16, 32, 64), spans=(3.0, 3.5, 4.0),
+                  widths=(0.5, 0.7, 1.0)) -> None:
+    """``--part lattice``: the stationary mixture alone over the lattice parameters."""
+    from analysis.lsl.stationary import stationary_mixture
+
+    bp, _, eps, var_x, b3, b4 = _duffing()
+    print(f"{'span':>5}{'width':>6}{'K':>4}{'var X':>9}{'var V':>9}{'P(>b3)':>10}{'P(>b4)':>10}"
+          f"{'K used':>7}")
+    for span in spans:
+        for width in widths:
+            for cap in budgets:
+                st = stationary_mixture(bp, np.zeros(2), np.diag([0.4, 1.0]), eps, budget=cap,
+                                        expectation="closed_form", span=span, width=width)
+                print(f"{span:5.1f}{width:6.1f}{cap:4d}{_errors([st.mixture], var_x, b3, b4)}")
 
 
 def speed_at_equal_l1(args) -> None:
@@ -187,11 +226,16 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--n-ref", type=int, default=1_000_000, help="paths of the reference")
     ap.add_argument("--seed", type=int, default=20261213)
     ap.add_argument("--mc-steps", type=int, default=256, help="Monte Carlo steps per period")
-    ap.add_argument("--part", choices=("transient", "duffing", "speed"), default="transient",
-                    help="transient: parts 1 and 2 (default); duffing: part 0; speed: part 3")
+    ap.add_argument("--part", choices=("transient", "duffing", "lattice", "speed"),
+                    default="transient",
+                    help="transient: parts 1 and 2 (default); duffing: part 0; lattice: the "
+                         "stationary mixture's lattice; speed: part 3")
     args = ap.parse_args(argv)
     if args.part == "duffing":
         duffing_convergence()
+        return
+    if args.part == "lattice":
+        lattice_sweep()
         return
     if args.part == "speed":
         speed_at_equal_l1(args)

@@ -47,16 +47,25 @@ Weight updates (:attr:`LSLOptions.weight_update`, :mod:`analysis.lsl.weights`): 
 each adaptation the weights can be re-chosen to minimise the Fokker-Planck residual
 (Terejanu et al. 2008) or moved by its Galerkin projection; off by default.
 
-Limits.  Every component of a stationary white-noise problem tends to the same
-Gaussian-closure fixed point, so a stationary mixture stays non-Gaussian only through the
-continual split/merge turnover, which is an artefact of the cap rather than a converging
-approximation.  Measured on the Duffing oscillator of benchmarks/bench_lsl.py --part duffing
-(exact var X; single Gaussian -7.20 %, tail P(|X| > b_1e-3) x4.83): with fixed weights the
-error of var X is -1.8 / -3.3 / -4.5 / -5.2 % at caps 4 / 8 / 16 / 32 (it grows with the
-budget) and the tail stays x2.5 - x3.8 heavy; the Fokker-Planck weight updates do not cure
-this (the L2 residual favours wide components: var V off by up to +170 %), nor does the
-Galerkin projection (var X +0.5 ... +9 %, var V up to -7 %).  At the cap the turnover also
-limits transient accuracy (see benchmarks/bench_lsl.py).
+Stationarity (:attr:`LSLOptions.stationary`, on by default).  Every component of an
+autonomous white-noise problem tends to the same Gaussian-closure fixed point whatever
+the weights, so the propagated mixture collapses back to one Gaussian and the split/merge
+turnover at the cap only churns: measured on the hardening Duffing oscillator of
+benchmarks/bench_lsl.py --part duffing (exact var X; single Gaussian -7.20 %, tail
+P(|X| > b_1e-3) x4.83), with the switch off the error of var X is -1.8 / -3.3 / -4.5 / -5.2
+/ -6.85 % at caps 4 / 8 / 16 / 32 / 64 (it grows with the budget; after 60 s all 64
+components sit within 0.15 of the origin with covariances within 3 % of P*), and neither weight
+update cures it.  For an autonomous nonlinear problem the propagation therefore watches a
+single Gaussian propagated alongside from the initial moments; once it is within
+``stationary_tol`` of the closure's fixed point, the mixture is replaced by the stationary
+mixture of :func:`analysis.lsl.stationary.stationary_mixture` (fixed components on a lattice
+along the nonlinear coordinates, weights from the stationary Fokker-Planck equation with
+the stationary moment equations as constraints) and held: it does not move, being
+stationary.  Measured with the default options (cap 64): var X +0.00 %, var X' -0.00 %,
+tail x1.00 at b_1e-3 and b_1e-4; caps 4 / 8 / 16 / 32 give -6.4 / -3.4 / -0.02 / -0.00 %
+(benchmarks/bench_lsl.py --part duffing).  Problems with a wave (harmonic forcing) are not
+affected; there, at the cap, the turnover also limits transient accuracy (see
+benchmarks/bench_lsl.py).
 """
 
 from __future__ import annotations
@@ -76,6 +85,13 @@ from analysis.lsl.mixture import (
     split_component,
 )
 from analysis.lsl.moments import cubature_rule, moment_rates, wave_force
+from analysis.lsl.stationary import (
+    closure_distance,
+    closure_fixed_point,
+    nonlinear_coordinates,
+    relaxation,
+    stationary_mixture,
+)
 from analysis.lsl.weights import (
     fokker_planck_residual_matrix,
     fokker_planck_weights,
@@ -145,6 +161,22 @@ class LSLOptions:
         Update the weights every this many steps.
     weight_order : int
         Gauss-Hermite nodes per coordinate of the residual's cubature.
+    stationary : bool
+        For an autonomous nonlinear problem (white noise with eps > 0, no wave:
+        ``forcing.wave_amplitude == 0``, constant control), once the mixture has relaxed
+        (:func:`analysis.lsl.stationary.relaxation` below ``stationary_tol``), replace it by
+        the stationary mixture of :func:`analysis.lsl.stationary.stationary_mixture`
+        (``max_components`` components at most) and hold it for the rest of the horizon.
+        Under the local statistical linearization every component relaxes to the same
+        Gaussian-closure fixed point, so without this the stationary mixture is one
+        Gaussian again (module docstring).  Linear problems are never switched (the
+        propagation is exact for them).
+    stationary_tol : float
+        Relative deviation from stationarity at which the switch happens.
+    stationary_span, stationary_width : float
+        Lattice of the stationary mixture: half-width in whitened units, and component
+        standard deviation per node spacing (chosen by measurement, see
+        :mod:`analysis.lsl.stationary`).
     """
 
     dt: float | None = None
@@ -161,6 +193,10 @@ class LSLOptions:
     weight_update: str | None = None
     weight_every: int = 1
     weight_order: int = 3
+    stationary: bool = True
+    stationary_tol: float = 0.01
+    stationary_span: float = 3.5
+    stationary_width: float = 1.0
 
     def __post_init__(self) -> None:
         if self.dt is not None:
@@ -186,6 +222,11 @@ class LSLOptions:
                            check_int("LSLOptions.weight_every", self.weight_every))
         object.__setattr__(self, "weight_order",
                            check_int("LSLOptions.weight_order", self.weight_order, 2))
+        if not isinstance(self.stationary, bool):
+            raise TypeError(f"LSLOptions.stationary must be a bool, got {self.stationary!r}")
+        check_real("LSLOptions.stationary_tol", self.stationary_tol, 0.0, low_open=True)
+        check_real("LSLOptions.stationary_span", self.stationary_span, 0.0, low_open=True)
+        check_real("LSLOptions.stationary_width", self.stationary_width, 0.0, low_open=True)
 
 
 def default_scales(params: BargeParams) -> np.ndarray:
@@ -358,12 +399,40 @@ def propagate(params: BargeParams, forcing: WaveForcing, initial: GaussianMixtur
     def rates(mu, cov, t):
         return moment_rates(params, mu, cov, wave_force(forcing, t), eps, expectation, rule, uu)
 
+    # the switch to the stationary mixture (LSLOptions.stationary): autonomous nonlinear
+    # problems only; a single Gaussian from the initial moments (the Gaussian closure) is
+    # propagated alongside, and the switch comes when it is within stationary_tol of its
+    # fixed point, or at once if the initial mixture's moments do not move (relaxation
+    # below stationary_tol^2: a restart from a stationary mixture, whose moment rates are
+    # zero by construction -- measured <= 1.2e-6 for the Duffing oscillator)
+    stats.update(stationary_time=math.nan, stationary_components=0, stationary_accepted=False)
+    tracker = _closure_tracker(params, mix, eps, expectation, rule, uu, opt, forcing)
+    held = False
     completed = True
     try:
         for step in range(n_steps):
             t = t0 + step * dt
             mu, cov = mix.means, mix.covs
+            if held:
+                if (step + 1) % record_every == 0 or step + 1 == n_steps:
+                    times.append(t0 + (step + 1) * dt)
+                    mixtures.append(mix)
+                continue
             k1m, k1p = rates(mu, cov, t)
+            if tracker is not None and (
+                    (step == 0 and relaxation(params, mix, k1m, k1p, 0.0, uu)
+                     < opt.stationary_tol**2)
+                    or closure_distance(*tracker) < opt.stationary_tol):
+                held, mix = _switch_to_stationary(params, mix, eps, expectation, rule, uu, opt,
+                                                  stats, t)
+                tracker = None
+                if held:
+                    if (step + 1) % record_every == 0 or step + 1 == n_steps:
+                        times.append(t0 + (step + 1) * dt)
+                        mixtures.append(mix)
+                    continue
+            if tracker is not None:
+                tracker = _step_tracker(tracker, rates, t, dt)
             k2m, k2p = rates(mu + 0.5 * dt * k1m, cov + 0.5 * dt * k1p, t + 0.5 * dt)
             k3m, k3p = rates(mu + 0.5 * dt * k2m, cov + 0.5 * dt * k2p, t + 0.5 * dt)
             k4m, k4p = rates(mu + dt * k3m, cov + dt * k3p, t + dt)
@@ -383,6 +452,51 @@ def propagate(params: BargeParams, forcing: WaveForcing, initial: GaussianMixtur
     except KeyboardInterrupt:
         completed = False
     return LSLResult(np.array(times), mixtures, stats, completed)
+
+
+def _closure_tracker(params, mix, eps, expectation, rule, u, opt, forcing):
+    """(mean, cov, m*, P*) of the single Gaussian watched for the switch to the stationary
+    mixture, or None if there is no switch (option off, not autonomous, linear, no fixed
+    point)."""
+    if not (opt.stationary and forcing.wave_amplitude == 0.0 and eps > 0.0):
+        return None
+    m, c = mix.mean(), mix.covariance()
+    try:
+        m_star, p_star = closure_fixed_point(params, m, c + 1e-12 * np.trace(c) * np.eye(m.size),
+                                             0.0, eps, expectation, rule, u)
+    except ValueError:
+        return None
+    if not nonlinear_coordinates(params, m_star, p_star, 0.0, u):
+        return None  # linear: the propagation is exact, nothing to replace
+    return m, c, m_star, p_star
+
+
+def _step_tracker(tracker, rates, t, dt):
+    """One RK4 step of the watched Gaussian's moment equations."""
+    m, c, m_star, p_star = tracker
+    mu, cov = m[None], c[None]
+    k1m, k1p = rates(mu, cov, t)
+    k2m, k2p = rates(mu + 0.5 * dt * k1m, cov + 0.5 * dt * k1p, t + 0.5 * dt)
+    k3m, k3p = rates(mu + 0.5 * dt * k2m, cov + 0.5 * dt * k2p, t + 0.5 * dt)
+    k4m, k4p = rates(mu + dt * k3m, cov + dt * k3p, t + dt)
+    mu = mu + dt / 6.0 * (k1m + 2.0 * k2m + 2.0 * k3m + k4m)
+    cov = cov + dt / 6.0 * (k1p + 2.0 * k2p + 2.0 * k3p + k4p)
+    return mu[0], 0.5 * (cov[0] + cov[0].T), m_star, p_star
+
+
+def _switch_to_stationary(params, mix, eps, expectation, rule, u, opt, stats, t
+                          ) -> tuple[bool, GaussianMixture]:
+    """(held, mixture): the stationary mixture (:mod:`analysis.lsl.stationary`), or the
+    mixture unchanged if the closure's fixed point is not found."""
+    try:
+        st = stationary_mixture(params, mix.mean(), mix.covariance(), eps,
+                                budget=opt.max_components, expectation=expectation, rule=rule,
+                                u=u, span=opt.stationary_span, width=opt.stationary_width)
+    except ValueError:
+        return False, mix
+    stats.update(stationary_time=t, stationary_components=st.mixture.n_components,
+                 stationary_accepted=st.accepted)
+    return True, st.mixture
 
 
 def _update_weights(params, mix, rates, force, t, h, eps, u, opt, stats) -> GaussianMixture:

@@ -50,7 +50,8 @@ _SUM_ROW_WEIGHT = 1e3
 def fokker_planck_residual_matrix(
     params: BargeParams, mix: GaussianMixture, dmu: np.ndarray, dcov: np.ndarray, force: float,
     eps: float, u: np.ndarray | None = None, order: int = 3,
-) -> np.ndarray:
+    points: np.ndarray | None = None, point_weights: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
     """The matrix E (M, K) with ||E w||^2 the cubature of the integral of e(z)^2.
 
     Parameters
@@ -68,12 +69,26 @@ def fokker_planck_residual_matrix(
         Constant control.
     order : int
         Gauss-Hermite nodes per coordinate of the cubature.
+    points, point_weights : arrays (M, n), (M,), optional
+        A cubature of the state space of one's own (integral of h ~ sum_m
+        point_weights[m] h(points[m])) instead of the components' nodes, e.g. to compare
+        two mixtures on the same nodes.
+
+    Returns
+    -------
+    E, B : arrays (M, K)
+        The residuals e_i and the densities p_i at the nodes, both times the square root
+        of the node weights.
     """
     k, n = mix.means.shape
-    nodes, wts = cubature_rule("gauss_hermite", n, order)
     chol = np.linalg.cholesky(mix.covs)
-    pts = (mix.means[:, None, :] + nodes @ np.swapaxes(chol, 1, 2)).reshape(-1, n)  # (M, n)
-    node_w = np.tile(wts, k) / k
+    if points is None:
+        nodes, wts = cubature_rule("gauss_hermite", n, order)
+        pts = (mix.means[:, None, :] + nodes @ np.swapaxes(chol, 1, 2)).reshape(-1, n)  # (M, n)
+        node_w = np.tile(wts, k) / k
+    else:
+        pts = np.asarray(points, dtype=np.float64)
+        node_w = np.asarray(point_weights, dtype=np.float64)
     f = rhs(params, pts, force, u)
     jac, bmat = jacobian(params, pts, force, u)
     div = np.trace(jac, axis1=1, axis2=2)
@@ -85,7 +100,8 @@ def fokker_planck_residual_matrix(
     logp = (-0.5 * n * math.log(2.0 * math.pi) - 0.5 * logdet[:, None]
             - 0.5 * np.einsum("kmi,kmi->km", d, r))
     p = np.exp(logp)  # (K, M)
-    q = p.mean(axis=0)
+    # node weights / q: the importance weights of the equal-weight mixture q (own nodes)
+    q = p.mean(axis=0) if points is None else np.ones(pts.shape[0])
     tr_pdot = np.einsum("kij,kji->k", inv, dcov)
     rg = np.einsum("kmi,mi->km", r, g)
     tr_q = eps**2 * np.einsum("kij,mi,mj->km", inv, g, g)

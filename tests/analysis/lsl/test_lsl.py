@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 from scipy.linalg import expm, solve_continuous_lyapunov
+from scipy.optimize import brentq
 
 from analysis.lsl.mixture import (
     DEMARS_VARIANCE_RATIO,
@@ -23,6 +24,13 @@ from analysis.lsl.mixture import (
 from analysis.lsl.moments import cubature_rule, gaussian_expectations, moment_rates
 from analysis.lsl.propagate import LSLOptions, propagate
 from analysis.lsl.risk import lsl_risk
+from analysis.lsl.stationary import (
+    _lattice,
+    closure_fixed_point,
+    relaxation,
+    stationary_mixture,
+    weak_residual,
+)
 from analysis.lsl.weights import (
     fokker_planck_residual_matrix,
     fokker_planck_weights,
@@ -281,32 +289,121 @@ def test_density_marginal_tail_mass_and_mode():
 
 
 # --- nonlinear oracle: hardening Duffing under white noise ---------------------------------------
-@pytest.mark.slow
-def test_duffing_mixture_closer_to_fokker_planck_than_single_gaussian():
-    # m X'' + c X' + k X + k3 X^3 = eps xi, m = k = 1, c = 0.2, eps^2 = 2 c k (sigma_0 = 1),
-    # k3 sigma_0^2 / k = 1.  Exact: p(X) ~ exp(-(2c/eps^2) (X^2/2 + k3 X^4/4)).
-    bp = BargeParams(mass=1.0, added_mass=0.0, c1=1.0, c2=0.0, c3=1.0, drag_coefficient=0.0,
-                     radiation_damping=0.2)
-    forcing = WaveForcing(wave_amplitude=0.0, wave_period=math.pi)
-    eps = math.sqrt(0.4)
+# m X'' + c X' + k X + k3 X^3 = eps xi, m = k = 1, c = 0.2, eps^2 = 2 c k (sigma_0 = 1),
+# k3 sigma_0^2 / k = 1.  Exact: p(X, V) ~ exp(-(2c/eps^2) (V^2/2 + X^2/2 + k3 X^4/4)).
+DUFFING = BargeParams(mass=1.0, added_mass=0.0, c1=1.0, c2=0.0, c3=1.0, drag_coefficient=0.0,
+                      radiation_damping=0.2)
+DUFFING_EPS = math.sqrt(0.4)
+
+
+def _duffing_exact():
+    """(var X, b with P(|X| > b) = 1e-3) of the exact stationary law, by quadrature."""
     g = lambda x: math.exp(-(0.5 * x * x + 0.25 * x**4))  # noqa: E731
-    exact = quad(lambda x: x * x * g(x), -np.inf, np.inf)[0] / quad(g, -np.inf, np.inf)[0]
+    z = quad(g, -np.inf, np.inf)[0]
+    var_x = quad(lambda x: x * x * g(x), -np.inf, np.inf)[0] / z
+    b3 = brentq(lambda b: 2.0 * quad(g, b, np.inf)[0] / z - 1e-3, 0.5, 5.0)
+    return var_x, b3
+
+
+def test_stationary_lattice_reproduces_the_closure_and_weak_residual_is_exact():
+    # with its Gaussian prior weights the lattice has exactly the closure's mean and
+    # covariance (the module docstring's construction), in any dimension and order
+    rng = np.random.default_rng(3)
+    a = rng.normal(size=(4, 4))
+    p_star = a @ a.T + 0.5 * np.eye(4)
+    m_star = rng.normal(size=4)
+    lat, kappa = _lattice(m_star, p_star, (2, 0), 30, 3.5, 1.0)
+    assert lat.n_components == 25 and 0.0 < kappa < 1.0
+    np.testing.assert_allclose(lat.mean(), m_star, atol=1e-12)
+    np.testing.assert_allclose(lat.covariance(), p_star, rtol=1e-12, atol=1e-12)
+    # weak form E_p[L* phi] = 0: the exact Duffing law (a fine lattice of thin slices in X,
+    # each N(0, 1) in V) satisfies it for degrees 3-4; the Gaussian closure satisfies it
+    # for degrees 1-2 (its defining equations) but not for degree 4 (E[X^3 V'] terms)
+    rule = cubature_rule("gauss_hermite", 2, 3)
+    m_star, p_star = closure_fixed_point(DUFFING, np.zeros(2), np.eye(2), 0.0, DUFFING_EPS,
+                                         "closed_form", rule)
+    np.testing.assert_allclose(p_star, np.diag([(math.sqrt(13.0) - 1.0) / 6.0, 1.0]),
+                               atol=1e-12)
+    x = np.linspace(-4.0, 4.0, 801)
+    px = np.exp(-(0.5 * x * x + 0.25 * x**4))
+    exact = GaussianMixture(px / px.sum(), np.stack([x, 0 * x], axis=1),
+                            np.repeat(np.diag([1e-4, 1.0])[None], x.size, axis=0))
+    closure = GaussianMixture.single(m_star, p_star)
+    r_exact = weak_residual(DUFFING, exact, m_star, p_star, 0.0, DUFFING_EPS)
+    r_closure = weak_residual(DUFFING, closure, m_star, p_star, 0.0, DUFFING_EPS)
+    low = weak_residual(DUFFING, closure, m_star, p_star, 0.0, DUFFING_EPS, degrees=(1, 2))
+    assert np.abs(low).max() < 1e-12
+    assert np.linalg.norm(r_closure) > 1.0 and np.linalg.norm(r_exact) < 1e-2
+
+
+def test_duffing_stationary_mixture_converges_with_the_budget():
+    # the stationary mixture alone (benchmarks/bench_lsl.py --part lattice): measured
+    # var X error -6.44 / -3.44 / -0.02 % at budgets 4 / 8 / 16 (single Gaussian -7.20 %),
+    # var V exact, tail P(|X| > b_1e-3) x1.03 at 16
+    var_x, b3 = _duffing_exact()
+    errs = []
+    for budget in (4, 8, 16):
+        st = stationary_mixture(DUFFING, np.zeros(2), np.eye(2), DUFFING_EPS, budget=budget,
+                                expectation="closed_form")
+        assert st.accepted and st.nonlinear == (0,) and st.residual < st.closure_residual
+        c = st.mixture.covariance()
+        errs.append(abs(c[0, 0] / var_x - 1.0))
+        assert abs(c[1, 1] - 1.0) < 1e-3
+        # the constraints: the mixture's own moment rates vanish (it is stationary)
+        dmu, dcov = moment_rates(DUFFING, st.mixture.means, st.mixture.covs, 0.0, DUFFING_EPS,
+                                 "closed_form")
+        assert relaxation(DUFFING, st.mixture, dmu, dcov) < 1e-4
+    assert errs[0] > errs[1] > errs[2] and errs[2] < 0.002, errs
+    assert st.mixture.tail_mass(0, b3) / 1e-3 == pytest.approx(1.0, abs=0.1)
+
+
+@pytest.mark.slow
+def test_duffing_default_options_reach_the_fokker_planck_law():
+    # the issue's target with DEFAULT options: |err var X| <= 0.5 x the single Gaussian's,
+    # |err var V| <= 1 %, tail at b_1e-3 within x1.5.  Measured (bench_lsl.py --part
+    # duffing): +0.00 %, -0.00 %, x1.00 after the switch at t = 19.8 s
+    var_x, b3 = _duffing_exact()
     init = GaussianMixture.single([0.0, 0.0], np.diag([0.01, 0.01]))
-    single = propagate(bp, forcing, init, 0.0, 70.0, dataclasses.replace(NO_SPLIT, dt=0.1),
-                       eps=eps, record_every=10**6)
+    single = propagate(DUFFING, WaveForcing(wave_amplitude=0.0, wave_period=math.pi), init, 0.0,
+                       70.0, dataclasses.replace(NO_SPLIT, dt=0.1, stationary=False),
+                       eps=DUFFING_EPS, record_every=10**6)
     var_single = single.covariances()[-1][0, 0]
     # equivalent linearization: sigma^2 = (sqrt(1 + 12 kappa) - 1) / (6 kappa)
     assert var_single == pytest.approx((math.sqrt(13.0) - 1.0) / 6.0, rel=1e-5)
-    err_single = abs(var_single - exact) / exact
-    assert var_single < exact and err_single == pytest.approx(0.072, abs=0.002)
-    opts = LSLOptions(dt=0.1, split_limit=0.5, split_scales=(1.0, 1.0), max_components=8)
-    mixed = propagate(bp, forcing, init, 0.0, 40.0, opts, eps=eps, record_every=4)
-    sel = mixed.times >= 20.0  # stationary part, averaged over the split/merge fluctuations
-    var_mix = mixed.covariances()[sel, 0, 0].mean()
-    err_mix = abs(var_mix - exact) / exact
-    # measured: exact 0.4679, single Gaussian 0.4343 (-7.2 %), mixture ~0.453 (-3 %)
-    assert err_mix < 0.6 * err_single, (exact, var_single, var_mix)
-    assert mixed.stats["splits"] > 0 and mixed.stats["merges"] > 0
+    err_single = abs(var_single - var_x) / var_x
+    assert err_single == pytest.approx(0.072, abs=0.002)
+    forcing = WaveForcing(wave_amplitude=0.0, wave_period=math.pi)
+    res = propagate(DUFFING, forcing, init, 0.0, 40.0, LSLOptions(dt=0.1), eps=DUFFING_EPS,
+                    record_every=10)
+    t_switch = res.stats["stationary_time"]
+    assert 10.0 < t_switch < 30.0 and res.stats["stationary_accepted"]
+    sel = [m for t, m in zip(res.times, res.mixtures, strict=True) if t > t_switch]
+    assert all(m is sel[0] for m in sel)  # held: the stationary mixture does not move
+    c = sel[0].covariance()
+    assert abs(c[0, 0] - var_x) / var_x <= 0.5 * err_single
+    assert abs(c[1, 1] - 1.0) <= 0.01
+    assert 1 / 1.5 <= sel[0].tail_mass(0, b3) / 1e-3 <= 1.5
+    # a restart from the held mixture holds it at once (its moments do not move)
+    again = propagate(DUFFING, forcing, sel[0], 40.0, 5.0, LSLOptions(dt=0.1), eps=DUFFING_EPS)
+    assert again.stats["stationary_time"] == 40.0
+    np.testing.assert_allclose(again.mixtures[-1].covariance(), c, rtol=1e-9, atol=1e-12)
+    # switched off: the plain propagation relaxes every component to the closure
+    off = propagate(DUFFING, forcing, init, 0.0, 40.0, LSLOptions(dt=0.1, stationary=False),
+                    eps=DUFFING_EPS, record_every=10**6)
+    assert math.isnan(off.stats["stationary_time"]) and off.mixtures[-1].n_components > 1
+
+
+def test_linear_autonomous_problem_is_never_switched():
+    # linear dynamics: the propagation is exact, the switch must not replace it
+    bp = _linear_barge()
+    forcing = WaveForcing(wave_amplitude=0.0)
+    p0 = np.diag([0.04, 0.01])
+    res = propagate(bp, forcing, GaussianMixture.single([0.3, -0.1], p0), 0.0, 200.0,
+                    LSLOptions(), eps=1.0e5, record_every=10**6)
+    assert math.isnan(res.stats["stationary_time"])
+    a, b = jacobian(bp, np.zeros(2))
+    p_inf = solve_continuous_lyapunov(a, -(1.0e5) ** 2 * np.outer(b[:, 0], b[:, 0]))
+    np.testing.assert_allclose(res.covariances()[-1], p_inf, rtol=1e-6, atol=1e-6 * p_inf.max())
 
 
 # --- the risk kernel ------------------------------------------------------------------------
@@ -353,6 +450,13 @@ def test_bad_input_raises_typed_errors():
         LSLOptions(expectation="magic")
     with pytest.raises(ValueError, match="max_components"):
         LSLOptions(max_components=0)
+    with pytest.raises(TypeError, match="stationary"):
+        LSLOptions(stationary="yes")
+    with pytest.raises(ValueError, match="stationary_tol"):
+        LSLOptions(stationary_tol=0.0)
+    with pytest.raises(ValueError, match="budget"):
+        stationary_mixture(DUFFING, np.zeros(2), np.eye(2), DUFFING_EPS, budget=0,
+                           expectation="closed_form")
     with pytest.raises(ValueError, match="weights"):
         GaussianMixture(np.array([0.5, 0.6]), np.zeros((2, 1)), np.ones((2, 1, 1)))
     init = GaussianMixture.single([0.0, 0.0], np.eye(2))
