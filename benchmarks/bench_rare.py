@@ -39,12 +39,12 @@ def table_thresholds(quick: bool) -> None:
     print("== 1. Au-Beck oscillator: P(max|x| > b over 30 s), sigma_x = "
           f"{PROB.stationary_std:.4f}")
     print(f"{'b':>5} {'b/sig':>5} {'ISEE ref':>10} {'Poisson':>9} {'Vanmarcke':>9}  "
-          f"{'subset N=1000':<42} {'AMS n=100 k=10':<42}")
+          f"{'subset N=1000':<42} {'AMS 10 x (n=20 k=2)':<42}")
     bs = [1.0, 1.6, 2.0, 2.35] if quick else [1.0, 1.4, 1.8, 2.0, 2.2, 2.35, 2.6]
     for i, b in enumerate(bs):
         ref, rcov = isee_probability(PROB, b, n_samples=2000, seed=i)
         ss = subset_simulation(PROB, b, n_samples=1000, seed=100 + i)
-        am = multilevel_splitting(PROB, b, n_particles=100, k=10, seed=200 + i)
+        am = multilevel_splitting(PROB, b, n_particles=20, k=2, batches=10, seed=200 + i)
         print(f"{b:5.2f} {b / PROB.stationary_std:5.2f} {ref:10.3g} "
               f"{poisson_probability(PROB, b):9.3g} {vanmarcke_probability(PROB, b):9.3g}  "
               f"{_fmt(ss):<42} {_fmt(am):<42}")
@@ -67,14 +67,15 @@ def table_cost() -> None:
 def table_repetitions(reps: int) -> None:
     print(f"\n== 3. {reps} independent repetitions")
     print(f"{'method':<24} {'b':>5} {'reference':>10} {'mean':>10} {'bias/SE':>8} "
-          f"{'CoV est':>8} {'CoV emp':>8} {'est/emp':>8}")
+          f"{'CoV est':>8} {'CoV emp':>8} {'est/emp':>8} [bootstrap 95 %]")
     cases = [
         ("subset N=1000", B_1E6, lambda s: subset_simulation(PROB, B_1E6, n_samples=1000,
                                                              seed=1000 + s)),
         ("subset N=500", 2.0, lambda s: subset_simulation(PROB, 2.0, n_samples=500,
                                                           seed=2000 + s)),
-        ("AMS n=100 k=10", 2.0, lambda s: multilevel_splitting(PROB, 2.0, n_particles=100,
-                                                               k=10, seed=3000 + s)),
+        ("AMS 10 x (n=20 k=2)", 2.0,
+         lambda s: multilevel_splitting(PROB, 2.0, n_particles=20, k=2, batches=10,
+                                        seed=3000 + s)),
     ]
     for name, b, run in cases:
         ref, _ = isee_probability(PROB, b, n_samples=4000, seed=17)
@@ -82,10 +83,18 @@ def table_repetitions(reps: int) -> None:
         est = np.array([r.estimate.estimate for r in runs])
         se = est.std(ddof=1) / math.sqrt(reps)
         cov_emp = est.std(ddof=1) / est.mean()
-        cov_est = float(np.mean([r.cov for r in runs]))
+        covs = np.array([r.cov for r in runs])
+        cov_est = float(np.mean(covs))
+        # the ratio's own uncertainty: a bootstrap over the repetitions
+        gen = np.random.default_rng(0)
+        boot = []
+        for _ in range(2000):
+            i = gen.integers(0, reps, reps)
+            boot.append(covs[i].mean() / (est[i].std(ddof=1) / est[i].mean()))
+        lo, hi = np.quantile(boot, [0.025, 0.975])
         print(f"{name:<24} {b:5.2f} {ref:10.3g} {est.mean():10.3g} "
               f"{(est.mean() - ref) / se:8.2f} {cov_est:8.2f} {cov_emp:8.2f} "
-              f"{cov_est / cov_emp:8.2f}")
+              f"{cov_est / cov_emp:8.2f} [{lo:.2f}, {hi:.2f}]")
 
 
 def table_openturns(reps: int) -> None:

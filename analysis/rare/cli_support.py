@@ -11,7 +11,7 @@ from offshore_gym.forcing import WaveForcing
 from offshore_gym.params import BargeParams
 from offshore_gym.validators import check_choice
 
-from .ams import multilevel_splitting
+from .ams import batch_sizes, multilevel_splitting
 from .montecarlo import monte_carlo
 from .problems import Policy, SeaProblem
 from .result import RareResult
@@ -28,8 +28,9 @@ def estimate(params: BargeParams, forcing: WaveForcing, *, method: str, threshol
              n: int = 1000, k: int = 10, p0: float = 0.1) -> RareResult:
     """P(max over the horizon of the score > threshold) for one model, sea and controller.
 
-    ``n`` is the sample size: paths (mc), samples per level (subset), particles (ams,
-    with ``k`` killed per iteration).  See :class:`~analysis.rare.problems.SeaProblem` for
+    ``n`` is the sample size: paths (mc), samples per level (subset), particles in all
+    (ams, with ``k`` killed per iteration in all: :func:`~analysis.rare.ams.batch_sizes`
+    cuts both into 10 independent batches).  See :class:`~analysis.rare.problems.SeaProblem` for
     the other arguments.
     """
     method = check_choice("method", method, METHODS)
@@ -39,7 +40,9 @@ def estimate(params: BargeParams, forcing: WaveForcing, *, method: str, threshol
         return monte_carlo(problem, threshold, n_paths=n, seed=seed)
     if method == "subset":
         return subset_simulation(problem, threshold, n_samples=n, p0=p0, seed=seed)
-    return multilevel_splitting(problem, threshold, n_particles=n, k=k, seed=seed)
+    n_b, k_b, r = batch_sizes(n, k)
+    return multilevel_splitting(problem, threshold, n_particles=n_b, k=k_b, batches=r,
+                                seed=seed)
 
 
 def level_figure(result: RareResult, path: Path) -> Path:

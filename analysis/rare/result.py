@@ -41,6 +41,12 @@ class RareResult:
     completed : bool
         False when interrupted (KeyboardInterrupt): the fields cover the levels finished
         and ``estimate`` is then that of P(score > levels[-1]) (MC: of the paths run).
+    batch_estimates : array
+        AMS: the estimates of its independent batches (their mean is ``estimate``, their
+        spread gives ``cov``); empty for the other methods.
+    lower : list of dict
+        Subset simulation: P(score > c) of the lower thresholds asked for, from the same
+        run, as ``{"threshold", "estimate", "low", "high", "cov"}``.
     """
 
     method: str
@@ -52,6 +58,8 @@ class RareResult:
     levels: np.ndarray = field(default_factory=lambda: np.zeros(0))
     conditional: np.ndarray = field(default_factory=lambda: np.zeros(0))
     completed: bool = True
+    batch_estimates: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    lower: list[dict[str, float]] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, object]:
         """Plain types for JSON: the estimate as ``{"estimate", "low", "high"}``."""
@@ -65,6 +73,8 @@ class RareResult:
             "levels": np.asarray(self.levels).tolist(),
             "conditional": np.asarray(self.conditional).tolist(),
             "completed": self.completed,
+            "batch_estimates": np.asarray(self.batch_estimates).tolist(),
+            "lower": list(self.lower),
         }
 
 

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -62,7 +63,7 @@ def chain_correlation_factor(indicator: np.ndarray) -> float:
 def subset_simulation(problem, threshold: float, *, n_samples: int = 1000, p0: float = 0.1,
                       max_levels: int = 20, max_stall: int = 3, rho: float = 0.8,
                       seed: int | np.random.Generator | None = 0,
-                      confidence: float = 0.95) -> RareResult:
+                      confidence: float = 0.95, lower: Sequence[float] = ()) -> RareResult:
     """P(score > threshold) by subset simulation.
 
     Parameters
@@ -84,6 +85,11 @@ def subset_simulation(problem, threshold: float, *, n_samples: int = 1000, p0: f
         Initial pCN correlation in [0, 1).
     seed : int or Generator
         Seeds every draw (numpy Generator).
+    lower : sequence of float
+        Lower thresholds c < threshold estimated from the same run (Au & Beck 2001,
+        section 6: the CCDF): c in (b_{i-1}, b_i] (or past the last intermediate level) is
+        prod_{j<i} p_j times the fraction of level i's samples above c, with the CoV of
+        eq. 19-29 for that indicator.  They are in ``result.lower``.
 
     Returns
     -------
@@ -107,6 +113,9 @@ def subset_simulation(problem, threshold: float, *, n_samples: int = 1000, p0: f
         raise ThresholdUnreachableError(
             f"the problem has no random input (dim=0): threshold={threshold} is either "
             "always or never exceeded")
+    lows = sorted(check_real(f"lower[{i}]", c, high=threshold, high_open=True)
+                  for i, c in enumerate(lower))
+    lower_rows: dict[float, dict[str, float]] = {}
     gen = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
     steps_per_path = problem.n_control * problem.n_sub
     cost, levels, cond, deltas2 = 0, [], [], []
@@ -122,6 +131,11 @@ def subset_simulation(problem, threshold: float, *, n_samples: int = 1000, p0: f
             final = b_i >= threshold or level == max_levels - 1
             if final:
                 b_i = threshold
+            below = levels[-1] if levels else -math.inf
+            for c in lows:
+                if below < c <= b_i and c not in lower_rows:
+                    lower_rows[c] = _lower_row(c, y, indicator_chains, cond, deltas2, n,
+                                               confidence)
             hit = y > b_i
             p_i = float(np.count_nonzero(hit)) / n
             gamma = 0.0
@@ -174,4 +188,21 @@ def subset_simulation(problem, threshold: float, *, n_samples: int = 1000, p0: f
     zero_high = float(np.prod(cond[:-1])) * float(wilson_interval(0, n, confidence).high)
     interval = lognormal_interval(p, cov, confidence, upper_if_zero=zero_high)
     return RareResult("subset", threshold, interval, cov,
-                      len(levels), cost, np.array(levels), np.array(cond), completed)
+                      len(levels), cost, np.array(levels), np.array(cond), completed,
+                      lower=[lower_rows[c] for c in lows if c in lower_rows])
+
+
+def _lower_row(c: float, y: np.ndarray, chains: np.ndarray | None, cond: list[float],
+               deltas2: list[float], n: int, confidence: float) -> dict[str, float]:
+    """P(score > c) from a level's samples ``y`` (from F_{i-1}) and the levels before."""
+    q = float(np.count_nonzero(y > c)) / n
+    gamma = chain_correlation_factor(chains > c) if chains is not None else 0.0
+    p = float(np.prod(cond)) * q if cond else q
+    if p > 0.0:
+        cov = math.sqrt(sum(deltas2) + (1.0 - q) / (n * q) * (1.0 + gamma))
+    else:
+        cov = math.inf
+    zero_high = (float(np.prod(cond)) if cond else 1.0) * float(
+        wilson_interval(0, n, confidence).high)
+    est = lognormal_interval(p, cov, confidence, upper_if_zero=zero_high)
+    return {"threshold": c, **est.to_dict(), "cov": cov}

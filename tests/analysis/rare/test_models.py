@@ -52,11 +52,11 @@ def test_rare_event_methods_agree_with_monte_carlo(case):
         # with the smooth filtered noise the running max of a clone is often the value
         # copied at its branch step, and n = 100 particles can tie (extinction, estimate
         # 0, unbiased but useless at this size): splitting needs a finer score there
-        runs.append(multilevel_splitting(prob, b, n_particles=100, k=10, seed=3))
+        runs.append(multilevel_splitting(prob, b, n_particles=20, k=2, batches=10, seed=3))
     for res in runs:
-        # AMS's CoV estimate is the idealized one: for a running max over a long horizon
-        # the spread of repeated runs is up to 3 times larger (measured: bench_rare.py)
-        cov = res.cov * (3.0 if res.method == "ams" else 1.0)
+        # AMS's CoV is the between-batch one (10 batches: itself uncertain by a factor
+        # [0.55, 1.45], analysis.rare.ams.cov_ratio_interval, hence the 1.5)
+        cov = res.cov * (1.5 if res.method == "ams" else 1.0)
         sd = math.sqrt(p * (1 - p) / n_mc + (cov * res.estimate.estimate) ** 2)
         assert abs(res.estimate.estimate - p) <= 3.5 * sd, (res.method, res.estimate, p)
         assert res.path_steps > 0

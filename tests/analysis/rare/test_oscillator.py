@@ -66,11 +66,36 @@ def test_subset_simulation_matches_the_reference(b):
 def test_splitting_matches_the_reference():
     b = 2.0
     p_ref, cov_ref = isee_probability(PROB, b, n_samples=1000, seed=6)
-    res = multilevel_splitting(PROB, b, n_particles=100, k=10, seed=7)
+    res = multilevel_splitting(PROB, b, n_particles=10, k=1, batches=10, seed=7)
     assert res.completed
     assert _log_band(res, p_ref, cov_ref)
-    # every iteration kills at least k of n
-    assert np.all(res.conditional <= 1 - 10 / 100 + 1e-12)
+    # the estimate is the mean of the batches, the CoV their standard error over the mean
+    p_r = res.batch_estimates
+    assert p_r.size == 10 and res.estimate.estimate == pytest.approx(p_r.mean())
+    assert res.cov == pytest.approx(p_r.std(ddof=1) / (math.sqrt(10) * p_r.mean()))
+    # the levels' estimates decrease, and prod(conditional) is P(score > levels[-1])
+    assert np.all(np.diff(res.levels) >= 0) and np.all(res.conditional <= 1.0)
+    assert np.prod(res.conditional) >= res.estimate.estimate
+
+
+def test_one_run_estimates_its_lower_levels():
+    """Stopping at a lower level L is the same algorithm (Brehier et al. Thm 4.1): the
+    run's P(score > L) agrees with the reference at L."""
+    res = multilevel_splitting(PROB, 2.0, n_particles=10, k=1, batches=10, seed=9)
+    j = int(np.argmin(np.abs(res.levels - 1.6)))
+    p_level = float(np.prod(res.conditional[: j + 1]))  # P(score > levels[j])
+    p_ref, _ = isee_probability(PROB, float(res.levels[j]), n_samples=1000, seed=10)
+    assert p_level >= res.estimate.estimate
+    assert p_ref / 3 < p_level < 3 * p_ref, (res.levels[j], p_level, p_ref)
+
+
+def test_ams_cov_ratio_interval_is_the_chi_square_one():
+    from analysis.rare.ams import cov_ratio_interval
+
+    lo, hi = cov_ratio_interval(10)
+    assert lo == pytest.approx(0.548, abs=1e-3) and hi == pytest.approx(1.454, abs=1e-3)
+    with pytest.raises(ValueError, match="batches"):
+        cov_ratio_interval(1)
 
 
 def test_chain_correlation_factor_closed_forms():
@@ -94,3 +119,21 @@ def test_subset_is_unbiased_and_its_cov_estimate_is_calibrated():
     assert abs(est.mean() - p_ref) <= 3 * est.std(ddof=1) / math.sqrt(reps)
     # the sample CoV of 12 runs has a relative error of about 1 / sqrt(2 * 11) = 21 %
     assert cov_emp == pytest.approx(cov_hat, rel=0.6)
+
+
+@pytest.mark.slow
+def test_ams_is_unbiased_and_its_batch_cov_is_calibrated():
+    """24 seeded repetitions, 10 batches of 20 particles each (the 50-repetition table at
+    p ~ 1e-4: bench_rare.py).  The idealized one-run formula this replaces was 0.54 of the
+    empirical CoV there; the sample CoV of 24 runs has a relative error of about
+    1 / sqrt(2 * 23) = 15 %, so the band is 2 of those."""
+    prob = OscillatorProblem(horizon=10.0)
+    b, reps = 1.2, 24
+    p_ref, _ = isee_probability(prob, b, n_samples=2000, seed=8)
+    runs = [multilevel_splitting(prob, b, n_particles=20, k=2, batches=10, seed=500 + i)
+            for i in range(reps)]
+    est = np.array([r.estimate.estimate for r in runs])
+    cov_hat = float(np.mean([r.cov for r in runs]))
+    cov_emp = float(est.std(ddof=1) / est.mean())
+    assert abs(est.mean() - p_ref) <= 3 * est.std(ddof=1) / math.sqrt(reps)
+    assert 0.7 <= cov_hat / cov_emp <= 1.3, (cov_hat, cov_emp)

@@ -57,6 +57,18 @@ def test_bad_arguments_name_themselves():
         multilevel_splitting(prob, 1.0, n_particles=10, k=10)
     with pytest.raises(ValueError, match="k must be"):
         multilevel_splitting(prob, 1.0, n_particles=10, k=0)
+    with pytest.raises(ValueError, match="batches"):
+        multilevel_splitting(prob, 1.0, n_particles=10, k=1, batches=1)
+    with pytest.raises(ValueError, match="max_iterations"):
+        multilevel_splitting(prob, 1.0, max_iterations=0)
+    # a total budget cut into batches: k must stay below each batch's size
+    from analysis.rare.ams import batch_sizes
+
+    assert batch_sizes(200, 20) == (20, 2, 10) and batch_sizes(100, 10) == (20, 2, 5)
+    with pytest.raises(ValueError, match="k must be smaller than n_particles=10"):
+        batch_sizes(10, 10)
+    with pytest.raises(ValueError, match="k=590 kills 59 of the 59 particles"):
+        batch_sizes(599, 590)
     with pytest.raises(ValueError, match="max_levels"):
         subset_simulation(prob, 1.0, max_levels=0)
     with pytest.raises(ValueError, match="p0"):
@@ -68,7 +80,7 @@ def test_bad_arguments_name_themselves():
 def test_a_deterministic_sea_cannot_reach_a_threshold():
     prob = SeaProblem(BargeParams(), WaveForcing(noise="none"), horizon=40.0)
     with pytest.raises(ThresholdUnreachableError, match="does not depend on the noise"):
-        multilevel_splitting(prob, 10.0, n_particles=20, k=2)
+        multilevel_splitting(prob, 10.0, n_particles=10, k=1)
     with pytest.raises(ThresholdUnreachableError, match="no random input"):
         subset_simulation(prob, 10.0)
 
@@ -88,7 +100,7 @@ def test_a_bounded_score_is_detected_by_the_stalled_levels():
     with pytest.raises(ThresholdUnreachableError, match="threshold=0.5"):
         subset_simulation(prob, 0.5, n_samples=200, max_stall=2)
     with pytest.raises(ThresholdUnreachableError, match="threshold=0.5"):
-        multilevel_splitting(prob, 0.5, n_particles=20, k=2, max_stall=5)
+        multilevel_splitting(prob, 0.5, n_particles=10, k=1, max_stall=5)
 
 
 class _Interrupting(OscillatorProblem):
@@ -115,6 +127,9 @@ def test_an_interrupted_run_returns_what_it_finished():
         res = subset_simulation(_Interrupting(15), 2.0, n_samples=200)
         assert not res.completed and res.n_levels == 2
         assert res.estimate.estimate == pytest.approx(0.01)  # p0^2 of the levels finished
-        res = multilevel_splitting(_Interrupting(250 + 600), 2.0, n_particles=20, k=2)
+        res = multilevel_splitting(_Interrupting(250 + 600), 2.0, n_particles=10, k=1,
+                                   batches=2)
     assert not res.completed and res.n_levels >= 1
+    # the estimate is that of P(score > levels[-1]), from the iterations committed
     assert res.estimate.estimate == pytest.approx(np.prod(res.conditional))
+    assert res.levels[-1] < 2.0 and res.batch_estimates.size == 2
