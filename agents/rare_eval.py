@@ -39,6 +39,8 @@ __all__ = ["METHODS", "StartProblem", "rare_exceedance", "rare_table", "describe
 
 #: The estimators (:mod:`analysis.rare`).
 METHODS = ("subset", "ams", "mc")
+#: An estimate with a larger CoV is flagged "unresolved" (:func:`fmt`).
+RESOLVED_COV = 0.5
 
 
 class StartProblem:
@@ -98,6 +100,35 @@ def _checked_policy(policy: Any, n_act: int) -> Any:
     return checked
 
 
+def _batch_actor(controller: object, trust_pickle: bool) -> Any:
+    """The deterministic actor of an SB3 policy (a zip path or a loaded policy) called on a
+    batch directly: ``policy._predict`` under ``no_grad``, clipped to the action box --
+    what ``predict(obs, deterministic=True)`` returns, without its per-call conversions
+    (measured 0.2 ms against 0.9 ms per call on a batch of 100; equal actions:
+    tests/agents/test_rare_eval.py).  None for anything else (:func:`as_policy` then)."""
+    import os
+
+    if isinstance(controller, (str, os.PathLike)) and os.path.isfile(os.fspath(controller)):
+        from agents.loading import load_policy
+
+        controller = load_policy(os.fspath(controller), trust_pickle=trust_pickle)
+    policy = getattr(controller, "policy", controller)  # an SB3 model or its policy
+    space = getattr(policy, "action_space", None)
+    if not hasattr(policy, "_predict") or getattr(policy, "squash_output", True) or \
+            not hasattr(space, "low"):
+        return None
+    import torch
+
+    low, high = np.asarray(space.low, np.float64), np.asarray(space.high, np.float64)
+
+    def actor(obs: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            a = policy._predict(torch.as_tensor(obs, dtype=torch.float32), deterministic=True)
+        return np.clip(a.numpy().astype(np.float64), low, high)
+
+    return actor
+
+
 def env_problem(env: Any, controller: object = "zero", *, window_start: float = 0.0,
                 env_kwargs: Mapping[str, Any] | None = None, seed: int = 0,
                 trust_pickle: bool = False) -> StartProblem:
@@ -129,7 +160,9 @@ def env_problem(env: Any, controller: object = "zero", *, window_start: float = 
             raise ValueError(f"env={env_id!r} has no episode length (max_episode_steps)")
         horizon_steps = int(horizon_steps)
         n_act = t.n_act
-        raw, _ = as_policy(controller, n_act, trust_pickle=trust_pickle)
+        raw = _batch_actor(controller, trust_pickle)
+        if raw is None:
+            raw, _ = as_policy(controller, n_act, trust_pickle=trust_pickle)
         policy = None if controller is None or (isinstance(controller, str)
                                                 and controller == "zero") \
             else _checked_policy(raw, n_act)
@@ -147,7 +180,7 @@ def rare_exceedance(env: Any, controller: object, threshold: float, *,
                     window_start: float | None = None, n: int = 500, p0: float = 0.1,
                     k: int | None = None, max_levels: int = 20,
                     env_kwargs: Mapping[str, Any] | None = None,
-                    trust_pickle: bool = False) -> Any:
+                    trust_pickle: bool = False, lower: Sequence[float] = ()) -> Any:
     """P(max |alpha| over the window > threshold) of ``controller`` on ``env``.
 
     Parameters
@@ -161,9 +194,9 @@ def rare_exceedance(env: Any, controller: object, threshold: float, *,
     threshold : float
         alpha threshold, rad (> 0; barge: |X - X_eq| in m).
     method : {"subset", "ams", "mc"}
-        Subset simulation (pCN, Au-Beck CoV: the validated CoV), generalized AMS (its CoV
-        estimate is a lower bound, ~half the empirical spread on a running max) or plain
-        Monte Carlo (Wilson interval).
+        Subset simulation (pCN, Au-Beck CoV), generalized AMS in 10 independent batches
+        (between-batch CoV; a start-dominated event, as on Calm, defeats it: the clones
+        inherit the start) or plain Monte Carlo (Wilson interval).
     seed : int
         Seeds every draw.
     window : str, optional
@@ -171,16 +204,20 @@ def rare_exceedance(env: Any, controller: object, threshold: float, *,
     window_start : float, optional
         The window start in s, overriding ``window`` (for a plain env id; default 0).
     n : int
-        Samples per level (subset), particles (ams) or paths (mc).
+        Samples per level (subset), particles in all (ams: 10 batches of n // 10,
+        :func:`analysis.rare.ams.batch_sizes`) or paths (mc).
     p0 : float
         Subset simulation's conditional probability per level.
     k : int, optional
-        AMS particles killed per iteration (default n // 10).
+        AMS particles killed per iteration in all batches (default n // 10).
     max_levels : int
         Subset simulation's most levels: with p0 = 0.1 the smallest probability resolved
         is about 10^-max_levels; past it the result is an upper bound (:func:`describe`).
     env_kwargs : mapping, optional
         EnvConfig fields (e.g. a plant).
+    lower : sequence of float
+        Subset simulation: lower thresholds estimated from the same run
+        (``result.lower``); ignored by the other methods.
 
     Returns
     -------
@@ -189,6 +226,7 @@ def rare_exceedance(env: Any, controller: object, threshold: float, *,
         below the threshold.
     """
     from analysis.rare import monte_carlo, multilevel_splitting, subset_simulation
+    from analysis.rare.ams import batch_sizes
     from offshore_gym.envs.tasks import TASKS, get_task
 
     method = check_choice("method", method, METHODS)
@@ -215,9 +253,11 @@ def rare_exceedance(env: Any, controller: object, threshold: float, *,
         return monte_carlo(problem, threshold, n_paths=n, batch=min(n, 1024), seed=seed)
     if method == "subset":
         return subset_simulation(problem, threshold, n_samples=n, p0=p0,
-                                 max_levels=max_levels, seed=seed)
-    kk = max(1, n // 10) if k is None else check_int("k", k, 1)
-    return multilevel_splitting(problem, threshold, n_particles=n, k=kk, seed=seed)
+                                 max_levels=max_levels, seed=seed, lower=lower)
+    # AMS: 10 independent batches (the between-batch CoV), n and k cut among them
+    n_b, k_b, r = batch_sizes(n, max(1, n // 10) if k is None else k)
+    return multilevel_splitting(problem, threshold, n_particles=n_b, k=k_b, batches=r,
+                                seed=seed)
 
 
 def describe(result: Any, *, max_levels: int) -> dict[str, Any]:
@@ -246,18 +286,20 @@ def rare_table(env: Any, controllers: Mapping[str, object], thresholds: Sequence
                window: str | None = None, progress: bool = False) -> dict[str, Any]:
     """:func:`rare_exceedance` of every controller at every threshold, as plain types.
 
+    Subset simulation runs once per controller, at the highest threshold, and reads the
+    lower ones off the same run (``lower``, Au & Beck's CCDF; the rows say
+    ``"from_run"``); if the levels cannot reach the highest, it is reported "not reached"
+    and the next lower one is run instead.  Other methods run each threshold, a higher
+    threshold being bounded by monotonicity (P(score > c) is non-increasing in c) once a
+    lower one's upper end is below the budget's resolution p0^(max_levels - 1).
+
     Returns ``{controller: {str(threshold): describe(...) + {"wall_seconds"}}}``; a
     threshold the levels cannot reach is ``{"status": "not reached", "level": L,
     "message"}``.  A KeyboardInterrupt returns the entries finished.
     """
-    from analysis.rare import ThresholdUnreachableError
-
+    method = check_choice("method", method, METHODS)
     ths = sorted(check_real(f"thresholds[{i}]", c, 0.0, low_open=True)
                  for i, c in enumerate(thresholds))
-    # P(score > c) is non-increasing in c: once a threshold's upper bound is below the
-    # smallest probability the budget resolves (p0^(max_levels - 1), p0 = 0.1), a higher
-    # threshold is reported as that bound without a run
-    floor = 0.1 ** (max_levels - 1)
     if not ths:
         raise ValueError("thresholds must hold at least one threshold, got none")
     out: dict[str, Any] = {}
@@ -265,41 +307,74 @@ def rare_table(env: Any, controllers: Mapping[str, object], thresholds: Sequence
     if progress:
         from tqdm.auto import tqdm
 
-        bar = tqdm(total=len(controllers) * len(ths), desc="rare events", unit="run",
+        bar = tqdm(total=len(controllers), desc="rare events", unit="controller",
                    leave=False)
     try:
         for name, ctrl in controllers.items():
             out[name] = {}
-            bound: tuple[float, float] | None = None
-            for c in ths:
-                if bound is not None:
-                    out[name][f"{c:g}"] = {"status": "upper bound", "estimate": 0.0,
-                                           "low": 0.0, "high": bound[1], "cov": math.inf,
-                                           "from_threshold": bound[0], "path_steps": 0,
-                                           "wall_seconds": 0.0}
-                    if bar is not None:
-                        bar.update()
-                    continue
-                t0 = time.perf_counter()
-                try:
-                    r = rare_exceedance(env, ctrl, c, method=method, seed=seed, n=n,
-                                        max_levels=max_levels, window=window)
-                    row = describe(r, max_levels=max_levels)
-                except ThresholdUnreachableError as exc:
-                    level = _stalled_level(str(exc))
-                    row = {"status": "not reached", "level": level, "message": str(exc)}
-                row["wall_seconds"] = time.perf_counter() - t0
-                if row["status"] != "not reached" and row["high"] < floor:
-                    bound = (c, row["high"])
-                out[name][f"{c:g}"] = row
-                if bar is not None:
-                    bar.update()
+            run = _one_run if method == "subset" else _each_threshold
+            run(out[name], env, ctrl, ths, method=method, seed=seed, n=n,
+                max_levels=max_levels, window=window)
+            if bar is not None:
+                bar.update()
     except KeyboardInterrupt:
         pass
     finally:
         if bar is not None:
             bar.close()
     return out
+
+
+def _run(env: Any, ctrl: object, c: float, lower: Sequence[float], **kw: Any
+         ) -> tuple[Any, dict[str, Any]]:
+    """One :func:`rare_exceedance` as (result or None, its row)."""
+    from analysis.rare import ThresholdUnreachableError
+
+    t0 = time.perf_counter()
+    try:
+        r = rare_exceedance(env, ctrl, c, lower=lower, **kw)
+        row = describe(r, max_levels=kw["max_levels"])
+    except ThresholdUnreachableError as exc:
+        r, row = None, {"status": "not reached", "level": _stalled_level(str(exc)),
+                        "message": str(exc)}
+    row["wall_seconds"] = time.perf_counter() - t0
+    return r, row
+
+
+def _one_run(rows: dict[str, Any], env: Any, ctrl: object, ths: list[float],
+             **kw: Any) -> None:
+    """Subset simulation at the highest reachable threshold; the lower ones from it."""
+    todo = list(ths)
+    while todo:
+        top = todo.pop()
+        r, row = _run(env, ctrl, top, todo, **kw)
+        rows[f"{top:g}"] = row
+        if r is None:
+            continue
+        for low in r.lower:
+            rows[f"{low['threshold']:g}"] = {
+                "status": "estimate" if low["estimate"] > 0 else "upper bound",
+                "estimate": low["estimate"], "low": low["low"], "high": low["high"],
+                "cov": low["cov"], "from_run": top, "path_steps": 0, "wall_seconds": 0.0,
+                "method": r.method}
+        return
+
+
+def _each_threshold(rows: dict[str, Any], env: Any, ctrl: object, ths: list[float],
+                    **kw: Any) -> None:
+    """Every threshold its own run, higher ones bounded by monotonicity."""
+    floor = 0.1 ** (kw["max_levels"] - 1)
+    bound: tuple[float, float] | None = None
+    for c in ths:
+        if bound is not None:
+            rows[f"{c:g}"] = {"status": "upper bound", "estimate": 0.0, "low": 0.0,
+                              "high": bound[1], "cov": math.inf, "from_threshold": bound[0],
+                              "path_steps": 0, "wall_seconds": 0.0}
+            continue
+        _, row = _run(env, ctrl, c, (), **kw)
+        if row["status"] != "not reached" and row["high"] < floor:
+            bound = (c, row["high"])
+        rows[f"{c:g}"] = row
 
 
 def _stalled_level(message: str) -> float | None:
@@ -318,9 +393,9 @@ def fmt(row: Mapping[str, Any]) -> str:
     """One cell: ``1.2e-04 [6.1e-05, 2.4e-04] CoV 0.35``, ``< 3.1e-07`` or
     ``not reached (levels stall at 0.031)``."""
     if row["status"] == "estimate":
-        # CoV > 1: the budget does not resolve the probability (at such CoV subset
-        # simulation's small-sample bias is large: docs/benchmark_suite.md, Calm)
-        flag = " (unresolved: CoV > 1)" if row["cov"] > 1.0 else ""
+        # CoV > 0.5: the budget does not resolve the probability (the interval spans more
+        # than a factor 7, and a subset run's small-sample skew is large)
+        flag = " (unresolved: CoV > 0.5)" if row["cov"] > RESOLVED_COV else ""
         return (f"{row['estimate']:.2g} [{row['low']:.2g}, {row['high']:.2g}] "
                 f"CoV {row['cov']:.2f}{flag}")
     if row["status"] == "upper bound":

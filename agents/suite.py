@@ -364,9 +364,10 @@ def task_controllers(task: Task | str, *, ppo: bool = True,
 RARE_THRESHOLDS: dict[str, tuple[float, ...]] = {"Calm": (0.03, 0.05, 0.1)}
 #: A controller's threshold gets a rare-event estimate when its plain-MC count is below this.
 RARE_MAX_COUNT = 10
-#: Subset simulation budget: samples per level, most levels (p0 = 0.1: down to ~1e-7;
-#: measured cost in docs/benchmark_suite.md).
-RARE_SAMPLES, RARE_LEVELS = 200, 7
+#: Subset simulation budget: samples per level, most levels (p0 = 0.1: down to ~1e-7).
+#: 1000 samples give CoV ~0.45 at P ~ 6e-7 (200 gave ~1, unresolved); one run per
+#: controller at its highest threshold, the lower ones read off it (rare_eval.rare_table).
+RARE_SAMPLES, RARE_LEVELS = 1000, 7
 #: PPO zips trained on a task's env but not named after the task (Calm = the default env).
 RARE_EXTRA_PPO = {"Calm": {"ppo_crane": Path(__file__).parent / "policies" / "ppo_crane.zip"}}
 

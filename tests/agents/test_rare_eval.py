@@ -46,10 +46,9 @@ def test_subset_and_ams_agree_with_monte_carlo() -> None:
     sd = math.hypot(_sd(p, ss.cov), _sd(p_mc, mc.cov))
     assert abs(p - p_mc) < 3.0 * sd, (p, p_mc, sd)
     assert ss.estimate.low < mc.estimate.high and mc.estimate.low < ss.estimate.high
-    # AMS: its CoV estimate is a lower bound (analysis/rare/ams.py), and here the event is
-    # mostly decided by the start state, which clones inherit, so one run's spread is far
-    # wider than its CoV says (measured: 0.0040, CoV 0.2, against MC 0.0097): only the
-    # order of magnitude is checked
+    # AMS (10 batches of 20): here the event is mostly decided by the start state, which
+    # clones inherit, so a batch's estimate is very skewed: only the order of magnitude
+    # is checked
     assert p_mc / 10.0 < ams.estimate.estimate < 10.0 * p_mc
     # cost: subset used fewer path-steps than the Monte Carlo run
     assert ss.path_steps < mc.path_steps
@@ -123,27 +122,69 @@ def test_rare_part_gates_on_the_plain_mc_count(monkeypatch) -> None:
     assert "Rare events (subset simulation" in md and "< 1e-07" in md and "MC: 512 events" in md
 
 
-def test_rare_table_bounds_higher_thresholds_by_monotonicity(monkeypatch) -> None:
+def test_rare_table_reads_lower_thresholds_off_one_run(monkeypatch) -> None:
     from analysis.rare import RareResult, ThresholdUnreachableError
     from offshore_gym.stats import Estimate
 
     runs = []
 
-    def fake(env, ctrl, c, **kw):
-        runs.append(c)
-        if ctrl == "stall":
+    def fake(env, ctrl, c, lower=(), **kw):
+        runs.append((c, list(lower)))
+        if ctrl == "stall" and c > 0.04:
             raise ThresholdUnreachableError(f"no progress at score 0.0123 below threshold={c}")
-        p = {0.03: 1e-3, 0.05: 1e-8}[c]
-        return RareResult("subset", c, Estimate(p, p / 3, p * 3), 0.5, 3, 100)
+        rows = [{"threshold": x, "estimate": 1e-3, "low": 5e-4, "high": 2e-3, "cov": 0.3}
+                for x in lower]
+        return RareResult("subset", c, Estimate(0.0, 0.0, 3e-9), float("inf"), 7, 100,
+                          np.array([0.01, 0.02, c]), np.array([0.1, 0.1, 0.0]), lower=rows)
 
     monkeypatch.setattr(rare_eval, "rare_exceedance", fake)
     tab = rare_eval.rare_table(ENV, {"a": "a"}, [0.1, 0.03, 0.05], max_levels=7)
+    assert runs == [(0.1, [0.03, 0.05])]  # one run, at the highest threshold
+    assert tab["a"]["0.1"]["status"] == "upper bound" and tab["a"]["0.1"]["level"] == 0.02
+    assert tab["a"]["0.03"]["from_run"] == 0.1 and tab["a"]["0.05"]["status"] == "estimate"
+    assert rare_eval.fmt(tab["a"]["0.05"]) == "0.001 [0.0005, 0.002] CoV 0.30"
+    # the highest cannot be reached: reported, then the next one is run
+    runs.clear()
+    tab = rare_eval.rare_table(ENV, {"s": "stall"}, [0.1, 0.03])
+    assert runs == [(0.1, [0.03]), (0.03, [])]
+    assert tab["s"]["0.1"]["status"] == "not reached" and tab["s"]["0.1"]["level"] == 0.0123
+    with pytest.raises(ValueError, match=r"thresholds\[0\]"):
+        rare_eval.rare_table(ENV, {"a": "a"}, [0.0])
+
+
+def test_rare_table_bounds_higher_thresholds_by_monotonicity(monkeypatch) -> None:
+    """Methods without lower levels (ams, mc): each threshold its own run."""
+    from analysis.rare import RareResult
+    from offshore_gym.stats import Estimate
+
+    runs = []
+
+    def fake(env, ctrl, c, lower=(), **kw):
+        runs.append(c)
+        p = {0.03: 1e-3, 0.05: 1e-8}[c]
+        return RareResult("ams", c, Estimate(p, p / 3, p * 3), 0.5, 3, 100)
+
+    monkeypatch.setattr(rare_eval, "rare_exceedance", fake)
+    tab = rare_eval.rare_table(ENV, {"a": "a"}, [0.1, 0.03, 0.05], method="ams",
+                               max_levels=7)
     # 0.05's upper end 3e-8 is below the budget's resolution 1e-6: 0.1 is bounded by it
     assert runs == [0.03, 0.05]
     row = tab["a"]["0.1"]
     assert row["status"] == "upper bound" and row["high"] == pytest.approx(3e-8)
     assert "not run" in rare_eval.fmt(row) and tab["a"]["0.03"]["status"] == "estimate"
-    tab = rare_eval.rare_table(ENV, {"s": "stall"}, [0.1])
-    assert tab["s"]["0.1"]["status"] == "not reached" and tab["s"]["0.1"]["level"] == 0.0123
-    with pytest.raises(ValueError, match=r"thresholds\[0\]"):
-        rare_eval.rare_table(ENV, {"a": "a"}, [0.0])
+
+
+def test_an_unresolved_estimate_is_flagged() -> None:
+    row = {"status": "estimate", "estimate": 1e-7, "low": 1e-8, "high": 1e-6, "cov": 0.7}
+    assert rare_eval.fmt(row).endswith("(unresolved: CoV > 0.5)")
+
+
+def test_the_batch_actor_returns_what_predict_returns() -> None:
+    from agents.loading import load_policy
+
+    path = suite.RARE_EXTRA_PPO["Calm"]["ppo_crane"]
+    actor = rare_eval._batch_actor(str(path), trust_pickle=False)
+    policy = load_policy(path)
+    obs = np.random.default_rng(0).normal(0.0, 2.0, (64, 6))
+    np.testing.assert_array_equal(actor(obs), policy.predict(obs, deterministic=True)[0])
+    assert rare_eval._batch_actor(damping, trust_pickle=False) is None
