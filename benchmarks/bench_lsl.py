@@ -3,7 +3,8 @@
 Part 1 (the crane at the operating point, small noise sigma = 0.0005, a Gaussian initial
 distribution at the static equilibrium): the L1 distance of the (X, alpha) marginal density
 at t = 3 wave periods to a 1e6-path Monte Carlo histogram, against wall time, for Monte
-Carlo with 1e3, 1e4, 1e5 paths and for the mixture with several split limits.
+Carlo with 1e3, 1e4, 1e5 paths and for the mixture with the default split limit at
+component budgets 4, 8, 16, 32, 64 and with other split limits.
 
 Part 2: the L1 distance between the mixture's (X, X') marginal and the 1e6-path histogram
 at t = 1, 2, 3 wave periods, for the barge and for the crane, with wall times.
@@ -209,7 +210,7 @@ def speed_at_equal_l1(args) -> None:
     print(f"crane (X, alpha) at 3 T_w: mixture (default options) L1 = {l1_lsl:.4f} in "
           f"{wall_lsl:.2f} s; reference {args.n_ref} paths, its own L1 ~ {floor:.4f}")
     n = 1000
-    while n <= args.n_ref // 2:
+    while n <= args.n_ref:  # independent seeds: up to as many paths as the reference
         t = time.perf_counter()
         snap = _monte_carlo(crane, forcing, z_eq, cov, n, 3, [0, 1], args.seed + n, dt_mc)[3]
         wall = time.perf_counter() - t
@@ -273,7 +274,10 @@ def main(argv: list[str] | None = None) -> None:
         print(f"{'Monte Carlo ' + format(n, '.0e') + f' paths, T_w/{steps}':<34}"
               f"{_l1(_hist(snap, edges), m_ref):9.4f}{wall:10.3f}{wall / t_ref:12.4f}{'':>12}")
     init = GaussianMixture.single(z_eq, cov)
-    for limit, cap in ((math.inf, 1), (0.02, 64), (0.005, 64), (0.005, 16), (0.005, 128)):
+    default_limit = LSLOptions().split_limit
+    budgets = tuple((default_limit, cap) for cap in (4, 8, 16, 32, 64))  # the budget study
+    for limit, cap in ((math.inf, 1), *budgets, (0.02, 64), (0.005, 64), (0.005, 16),
+                       (0.005, 128)):
         opts = LSLOptions(split_limit=limit, max_components=cap)
         t = time.perf_counter()
         res = propagate(crane, forcing, init, 0.0, t_end, opts, record_every=64)

@@ -264,7 +264,10 @@ class LSLResult:
         The density at each recording time.
     stats : dict
         Counts ``splits``, ``refused_splits`` (cap reached), ``merges``, ``pruned``,
-        ``repairs`` (positive-definiteness repairs), and ``dt``, ``n_steps``.
+        ``repairs`` (positive-definiteness repairs), ``weight_updates``, and ``dt``,
+        ``n_steps``; ``stationary_time`` (s, NaN if the mixture was not switched to the
+        stationary mixture, :attr:`LSLOptions.stationary`), ``stationary_components`` and
+        ``stationary_accepted`` (False: the fit was rejected and the Gaussian closure held).
     completed : bool
         False if interrupted (KeyboardInterrupt): the lists hold what was reached.
     """

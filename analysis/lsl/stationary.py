@@ -171,8 +171,11 @@ def closure_fixed_point(params: BargeParams, mean: np.ndarray, cov: np.ndarray, 
     """The fixed point (m*, P*) of the single-Gaussian moment equations, from (mean, cov).
 
     Solves mu' = 0, P' = 0 (n + n(n+1)/2 unknowns: mu and the lower triangle of P) with
-    MINPACK's hybrid method; raises ValueError if it does not converge or P* is not
-    positive definite.
+    MINPACK's hybrid method; if that fails from (mean, cov), the moment equations are first
+    integrated towards the fixed point (RK4, step 0.2 / max |eig A|, until the relative
+    rate of :func:`relaxation` is below 1e-3 or for at most 20 000 steps) and the solve is
+    repeated.  Raises ValueError if it still does not converge or P* is not positive
+    definite.
     """
     n = mean.shape[0]
     il = np.tril_indices(n)
@@ -187,10 +190,15 @@ def closure_fixed_point(params: BargeParams, mean: np.ndarray, cov: np.ndarray, 
         dmu, dcov = _rates(params, m[None], p[None], force, eps, expectation, rule, u)
         return np.concatenate([dmu[0], dcov[0][il]])
 
-    scale = np.concatenate([np.sqrt(np.diag(cov)), np.sqrt(np.diag(cov))[il[0]]
-                            * np.sqrt(np.diag(cov))[il[1]]])
+    sd = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    sd = np.where(sd > 0, sd, 1.0)  # a singular start (e.g. P = 0) is scaled by 1
+    scale = np.concatenate([sd, sd[il[0]] * sd[il[1]]])
     sol = root(lambda y: resid(y * scale) / scale, np.concatenate([mean, cov[il]]) / scale,
                method="hybr", options={"xtol": 1e-12})
+    if not sol.success:  # relax first, then solve again from there
+        m0, p0 = _relax(params, mean, cov, force, eps, expectation, rule, u)
+        sol = root(lambda y: resid(y * scale) / scale, np.concatenate([m0, p0[il]]) / scale,
+                   method="hybr", options={"xtol": 1e-12})
     m, p = unpack(sol.x * scale)
     try:
         np.linalg.cholesky(p)
@@ -199,6 +207,38 @@ def closure_fixed_point(params: BargeParams, mean: np.ndarray, cov: np.ndarray, 
     if not sol.success:
         raise ValueError(f"the Gaussian closure's fixed point was not found: {sol.message}")
     return m, 0.5 * (p + p.T)
+
+
+def _relax(params, mean, cov, force, eps, expectation, rule, u, max_steps=20_000, tol=1e-3):
+    """Integrate one Gaussian's moment equations towards their fixed point (RK4)."""
+    m, c = np.asarray(mean, float)[None].copy(), np.asarray(cov, float)[None].copy()
+    n = m.shape[1]
+    nodes, wts = cubature_rule("gauss_hermite", n, 3)
+    h = None
+    for k in range(max_steps):
+        k1m, k1p = _rates(params, m, c, force, eps, expectation, rule, u)
+        if k % 50 == 0:
+            try:
+                chol = np.linalg.cholesky(c[0] + 1e-300 * np.eye(n))
+            except np.linalg.LinAlgError:
+                chol = np.diag(np.sqrt(np.maximum(np.diag(c[0]), 0.0)))
+            jac, _ = jacobian(params, m[0] + nodes @ chol.T, force, u)
+            h = 0.2 / max(float(np.abs(np.linalg.eigvals(np.tensordot(wts, jac, axes=(0, 0))))
+                                .max()), 1e-300)
+            g = GaussianMixture._trusted(np.ones(1), m, c)
+            if k and relaxation(params, g, k1m, k1p, force, u) < tol:
+                break
+        k2m, k2p = _rates(params, m + 0.5 * h * k1m, c + 0.5 * h * k1p, force, eps, expectation,
+                          rule, u)
+        k3m, k3p = _rates(params, m + 0.5 * h * k2m, c + 0.5 * h * k2p, force, eps, expectation,
+                          rule, u)
+        k4m, k4p = _rates(params, m + h * k3m, c + h * k3p, force, eps, expectation, rule, u)
+        m = m + h / 6.0 * (k1m + 2.0 * k2m + 2.0 * k3m + k4m)
+        c = c + h / 6.0 * (k1p + 2.0 * k2p + 2.0 * k3p + k4p)
+        c = 0.5 * (c + np.swapaxes(c, 1, 2))
+        if not (np.all(np.isfinite(m)) and np.all(np.isfinite(c))):
+            break
+    return m[0], c[0]
 
 
 def nonlinear_coordinates(params: BargeParams, mean: np.ndarray, cov: np.ndarray,

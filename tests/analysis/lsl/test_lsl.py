@@ -324,6 +324,10 @@ def test_stationary_lattice_reproduces_the_closure_and_weak_residual_is_exact():
                                          "closed_form", rule)
     np.testing.assert_allclose(p_star, np.diag([(math.sqrt(13.0) - 1.0) / 6.0, 1.0]),
                                atol=1e-12)
+    # from N(0, 0.01 I) the direct solve stalls (measured); relaxing first finds it
+    _, p_far = closure_fixed_point(DUFFING, np.zeros(2), 0.01 * np.eye(2), 0.0, DUFFING_EPS,
+                                   "closed_form", rule)
+    np.testing.assert_allclose(p_far, p_star, atol=1e-10)
     x = np.linspace(-4.0, 4.0, 801)
     px = np.exp(-(0.5 * x * x + 0.25 * x**4))
     exact = GaussianMixture(px / px.sum(), np.stack([x, 0 * x], axis=1),
