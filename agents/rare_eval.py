@@ -131,7 +131,7 @@ def _batch_actor(controller: object, trust_pickle: bool) -> Any:
 
 def env_problem(env: Any, controller: object = "zero", *, window_start: float = 0.0,
                 env_kwargs: Mapping[str, Any] | None = None, seed: int = 0,
-                trust_pickle: bool = False) -> StartProblem:
+                trust_pickle: bool = False, score: str = "auto") -> StartProblem:
     """The rare-event problem of a controller on a registered env id or suite task.
 
     Parameters
@@ -147,6 +147,9 @@ def env_problem(env: Any, controller: object = "zero", *, window_start: float = 
         EnvConfig fields passed to the env (a plant of a plant set, ...).
     seed : int
         Seed of the start states of Monte Carlo and splitting.
+    score : {"auto", "alpha", "x"}
+        The coordinate (:class:`~analysis.rare.problems.SeaProblem`): auto is |alpha| for
+        the crane, |X - X_eq| for the barge.
     """
     from agents.suite_episodes import make_vector_env
     from analysis.rare import SeaProblem
@@ -169,7 +172,7 @@ def env_problem(env: Any, controller: object = "zero", *, window_start: float = 
         sea = SeaProblem(t.params, t.forcing, horizon=horizon_steps * t.control_interval,
                          policy=policy, b_force=np.array(t.B_force),
                          control_interval=t.control_interval, substeps=t.substeps,
-                         skip=window_start, scheme=t.scheme)
+                         skip=window_start, scheme=t.scheme, score=score)
         return StartProblem(sea, t.init_std, seed)
     finally:
         venv.close()
@@ -180,7 +183,8 @@ def rare_exceedance(env: Any, controller: object, threshold: float, *,
                     window_start: float | None = None, n: int = 500, p0: float = 0.1,
                     k: int | None = None, max_levels: int = 20,
                     env_kwargs: Mapping[str, Any] | None = None,
-                    trust_pickle: bool = False, lower: Sequence[float] = ()) -> Any:
+                    trust_pickle: bool = False, lower: Sequence[float] = (),
+                    score: str = "auto") -> Any:
     """P(max |alpha| over the window > threshold) of ``controller`` on ``env``.
 
     Parameters
@@ -218,6 +222,8 @@ def rare_exceedance(env: Any, controller: object, threshold: float, *,
     lower : sequence of float
         Subset simulation: lower thresholds estimated from the same run
         (``result.lower``); ignored by the other methods.
+    score : {"auto", "alpha", "x"}
+        The coordinate whose running max is thresholded (auto: alpha for the crane).
 
     Returns
     -------
@@ -248,7 +254,8 @@ def rare_exceedance(env: Any, controller: object, threshold: float, *,
     else:
         start = check_real("window_start", window_start, 0.0)
     problem = env_problem(task if task is not None else env, controller, window_start=start,
-                          env_kwargs=env_kwargs, seed=seed, trust_pickle=trust_pickle)
+                          env_kwargs=env_kwargs, seed=seed, trust_pickle=trust_pickle,
+                          score=score)
     if method == "mc":
         return monte_carlo(problem, threshold, n_paths=n, batch=min(n, 1024), seed=seed)
     if method == "subset":

@@ -17,6 +17,10 @@ worker count and completion order; the store concatenates chunks by index.
 
 Seeds overlap between two chunks of one cell with probability about
 n_chunks^2 chunk_size / 2^63 (birthday bound): nil for any campaign that fits a cluster.
+
+A rare-event campaign (``method: subset | ams``) has one chunk per (cell, controller),
+seeded s_{c,0} like chunk 0 (so its controllers share their random numbers too); the
+chunk stores the estimate, not episodes (:data:`RARE_FIELDS`).
 """
 
 from __future__ import annotations
@@ -29,11 +33,19 @@ import numpy as np
 
 from agents.campaign.spec import CampaignSpec, Cell
 
-__all__ = ["Task", "FIELDS", "chunk_seed", "tasks", "run_chunk"]
+__all__ = ["Task", "FIELDS", "RARE_FIELDS", "RARE_STATUS", "chunk_seed", "tasks",
+           "run_chunk"]
 
 #: The per-episode arrays a chunk stores (agents.evaluate.EpisodeData names).
 FIELDS: tuple[str, ...] = ("seeds", "length", "terminated", "ret", "max_abs_x",
                            "max_abs_alpha", "max_amplitude", "jump")
+#: The arrays of a rare-event chunk: probability = (estimate, low, high), cov, status
+#: (an index into RARE_STATUS), level (the last level reached; NaN if none), path_steps,
+#: levels, conditional, completed.
+RARE_FIELDS: tuple[str, ...] = ("probability", "cov", "status", "level", "path_steps",
+                                "levels", "conditional", "completed")
+#: agents.rare_eval.describe's statuses (and "not reached": the levels stalled).
+RARE_STATUS: tuple[str, ...] = ("estimate", "upper bound", "not reached")
 
 
 @dataclass(frozen=True, order=True)
@@ -118,6 +130,8 @@ def run_chunk(spec: CampaignSpec, task: Task) -> dict[str, np.ndarray]:
     kwargs = spec.env_kwargs(_cell(spec, task.cell))
     controller = _controller(task.controller, spec.env_id, kwargs)
     quantity, threshold = spec.event
+    if spec.is_rare:
+        return _rare_chunk(spec, task, controller, kwargs)
     report = evaluate(
         controller, spec.env_id, n_episodes=task.n_episodes, seed=task.seed,
         horizon_steps=spec.horizon_steps, transient_steps=spec.transient_steps,
@@ -134,3 +148,43 @@ def run_chunk(spec: CampaignSpec, task: Task) -> dict[str, np.ndarray]:
     out["limits"] = np.array([report.config["failure_limits"]["x"],
                               report.config["failure_limits"]["alpha"]])
     return out
+
+
+def _rare_chunk(spec: CampaignSpec, task: Task, controller: Any,
+                kwargs: dict[str, Any]) -> dict[str, np.ndarray]:
+    """One rare-event estimate (:func:`agents.rare_eval.rare_exceedance`) as arrays."""
+    from agents.rare_eval import describe, rare_exceedance
+    from agents.suite_episodes import make_vector_env
+    from analysis.rare import ThresholdUnreachableError
+
+    quantity, threshold = spec.event
+    rare = dict(spec.rare)
+    env_kwargs = {**kwargs, "max_episode_steps": spec.horizon_steps}
+    venv = make_vector_env(spec.env_id, 1, kwargs)
+    try:  # the transient in control intervals -> the window start in s
+        start = spec.transient_steps * float(venv.task.control_interval)
+    finally:
+        venv.close()
+    try:
+        res = rare_exceedance(spec.env_id, controller, threshold, method=spec.method,
+                              seed=task.seed, window_start=start, n=task.n_episodes,
+                              p0=rare["p0"], k=rare["k"], max_levels=rare["max_levels"],
+                              env_kwargs=env_kwargs, score=quantity)
+    except ThresholdUnreachableError as exc:
+        from agents.rare_eval import _stalled_level
+
+        level = _stalled_level(str(exc))
+        return {"probability": np.array([np.nan, np.nan, np.nan]), "cov": np.array([np.inf]),
+                "status": np.array([RARE_STATUS.index("not reached")]),
+                "level": np.array([np.nan if level is None else level]),
+                "path_steps": np.array([0]), "levels": np.zeros(0),
+                "conditional": np.zeros(0), "completed": np.array([True])}
+    row = describe(res, max_levels=rare["max_levels"])
+    level = row.get("level")
+    return {"probability": np.array([row["estimate"], row["low"], row["high"]]),
+            "cov": np.array([res.cov]), "status": np.array([RARE_STATUS.index(row["status"])]),
+            "level": np.array([np.nan if level is None else level]),
+            "path_steps": np.array([res.path_steps]),
+            "levels": np.asarray(res.levels, dtype=np.float64),
+            "conditional": np.asarray(res.conditional, dtype=np.float64),
+            "completed": np.array([res.completed])}

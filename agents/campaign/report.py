@@ -11,6 +11,11 @@ significant when that interval excludes 0.
 
 Maps are drawn over the first two axes (y = the first, x = the second); further axes give
 one row of panels per combination of their values.
+
+A rare-event campaign (``method: subset | ams``) reports each cell's estimate with the
+estimator's lognormal interval and CoV (:func:`agents.rare_eval.rare_exceedance`); an
+"upper bound" cell has estimate 0 and the bound as ``high``; a "not reached" cell (the
+levels stalled below the threshold) has no numbers.  There is no difference map.
 """
 
 from __future__ import annotations
@@ -73,9 +78,16 @@ class CampaignReport:
         q, c = s.event
         event = "jump" if q == "jump" else f"max |{'alpha' if q == 'alpha' else 'X - X_eq'}|" \
                                            f" > {c:g}"
+        if s.is_rare:
+            how = (f"{'subset simulation' if s.method == 'subset' else 'AMS'} "
+                   f"({s.episodes} {'samples per level' if s.method == 'subset' else 'particles'}, "
+                   f"{dict(s.rare)}) over paths of {s.horizon_steps} steps per cell, 95 % "
+                   "lognormal intervals from the estimator's CoV")
+        else:
+            how = (f"{s.episodes} paired episodes of {s.horizon_steps} steps per cell, "
+                   f"Wilson {s.confidence:.0%} intervals")
         lines = [f"# Campaign {s.name}", "",
-                 f"P({event}) on {s.env_id}, {s.episodes} paired episodes of "
-                 f"{s.horizon_steps} steps per cell, Wilson {s.confidence:.0%} intervals; "
+                 f"P({event}) on {s.env_id}, {how}; "
                  f"budget {s.budget:g}; operable = upper bound below the budget.  Seed "
                  f"{s.seed}, fingerprint `{s.fingerprint[:12]}`.", ""]
         if not self.completed:
@@ -89,8 +101,15 @@ class CampaignReport:
             if row["n"] == 0:
                 lines.append("| " + " | ".join(vals) + f" | {row['controller']} | - | - | - | - |")
                 continue
+            f = ".3g" if s.is_rare else ".4f"  # rare estimates span decades
+            if row.get("status") == "not reached":
+                lo = row["level"]
+                lines.append("| " + " | ".join(vals) + f" | {row['controller']} | not reached"
+                             + ("" if lo is None else f" (levels stall at {lo:.3g})")
+                             + " | - | - | no |")
+                continue
             lines.append("| " + " | ".join(vals) + f" | {row['controller']} | "
-                         f"{row['estimate']:.4f} | {row['low']:.4f} | {row['high']:.4f} | "
+                         f"{row['estimate']:{f}} | {row['low']:{f}} | {row['high']:{f}} | "
                          f"{'yes' if row['operable'] else 'no'} |")
         if self.difference:
             a, b = s.compare
@@ -205,6 +224,8 @@ def _json(value: Any) -> Any:
 def build_report(spec: CampaignSpec) -> CampaignReport:
     """The figures of every cell whose chunks are all in the store (module docstring)."""
     store = ChunkStore(spec)
+    if spec.is_rare:
+        return CampaignReport(spec, _rare_rows(spec, store), None)
     rows: list[dict[str, Any]] = []
     indicators: dict[tuple[int, str], np.ndarray] = {}
     for cell in spec.cells():
@@ -232,3 +253,31 @@ def build_report(spec: CampaignSpec) -> CampaignReport:
                                    "difference": d, "low": lo, "high": hi,
                                    "significant": bool(lo > 0.0 or hi < 0.0)})
     return CampaignReport(spec, rows, difference)
+
+
+def _rare_rows(spec: CampaignSpec, store: ChunkStore) -> list[dict[str, Any]]:
+    """One row per cell and controller from its rare-event chunk (``n`` 0 if missing)."""
+    from agents.campaign.chunks import RARE_STATUS, Task, chunk_seed
+    from agents.campaign.store import CorruptChunkError
+
+    rows = []
+    for cell in spec.cells():
+        for ctrl in spec.controllers:
+            row: dict[str, Any] = {"cell": cell.index, "values": dict(cell.values),
+                                   "controller": ctrl}
+            task = Task(cell.index, ctrl, 0, chunk_seed(spec.seed, cell.index, 0),
+                        spec.episodes)
+            try:
+                a = store.read(task)
+            except (FileNotFoundError, CorruptChunkError):
+                rows.append({**row, "n": 0})
+                continue
+            status = RARE_STATUS[int(a["status"][0])]
+            est, low, high = (float(v) for v in a["probability"])
+            level = float(a["level"][0])
+            rows.append({**row, "n": spec.episodes, "status": status, "estimate": est,
+                         "low": low, "high": high, "cov": float(a["cov"][0]),
+                         "level": None if math.isnan(level) else level,
+                         "path_steps": int(a["path_steps"][0]),
+                         "operable": bool(status != "not reached" and high < spec.budget)})
+    return rows

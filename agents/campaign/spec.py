@@ -21,7 +21,14 @@ number of paired episodes (:mod:`agents.campaign.chunks`).  Example
     budget: 0.05                  # the admissible P of the event
     compare: [lqr, zero]          # the difference map
     seed: 2026
-    method: mc
+    method: mc                    # or subset / ams (rare events, below)
+
+With ``method: subset`` or ``ams`` a cell's probability is a rare-event estimate
+(:func:`agents.rare_eval.rare_exceedance`, the env's start and sea, the controller in the
+loop): one chunk per (cell, controller) with its own seed, ``episodes`` is the sample
+size (samples per level, or AMS particles in all) and ``chunk_size`` is ignored; an
+optional ``rare: {p0: 0.1, max_levels: 7, k: null}`` sets the rest.  The event must be
+a threshold on alpha or x; the report has no paired difference map for them.
 
 Axes (:data:`AXES`): ``hs`` and ``tp`` (the JONSWAP sea; either one makes the noise
 ``"jonswap"``), ``sigma`` (white-noise level), ``wave_period`` (the regular wave's T_w =
@@ -58,15 +65,19 @@ __all__ = ["AXES", "METHODS", "QUANTITIES", "CampaignSpec", "Cell", "load_campai
 AXES: dict[str, str] = {"hs": "forcing", "tp": "forcing", "sigma": "forcing",
                         "wave_period": "forcing", "gamma": "forcing",
                         "max_thrust": "config", "max_tagline": "config", "plant": "plant"}
-#: Estimators of a cell's probability ("mc" only until analysis.rare gets a task API).
-METHODS: tuple[str, ...] = ("mc",)
+#: Estimators of a cell's probability: plain Monte Carlo over chunks of episodes, or a
+#: rare-event method (agents.rare_eval.rare_exceedance: subset simulation, AMS), one chunk
+#: per (cell, controller).
+METHODS: tuple[str, ...] = ("mc", "subset", "ams")
+#: The ``rare:`` section of a rare-event campaign and its defaults (agents.rare_eval).
+RARE_DEFAULTS: dict[str, Any] = {"p0": 0.1, "max_levels": 7, "k": None}
 #: The quantities an event can threshold: max |alpha| (rad), max |X - X_eq| (m), or the
 #: jump to a dangerous attractor (no threshold; agents.evaluate's definition).
 QUANTITIES: tuple[str, ...] = ("alpha", "x", "jump")
 
 _KEYS = {"name", "task", "env_id", "env", "forcing", "axes", "plants", "controllers", "episodes",
          "chunk_size", "horizon_steps", "transient_steps", "event", "budget", "compare",
-         "seed", "method", "confidence", "store", "numba_threads"}
+         "seed", "method", "confidence", "store", "numba_threads", "rare"}
 _FORCING_FIELDS = {f.name for f in dataclasses.fields(WaveForcing)}
 
 
@@ -112,6 +123,7 @@ class CampaignSpec:
     numba_threads: int
     source: str = ""
     store: str = ""
+    rare: tuple[tuple[str, Any], ...] = ()
 
     # --- the grid ------------------------------------------------------------------------
     @property
@@ -123,12 +135,22 @@ class CampaignSpec:
         return tuple(len(values) for _, values in self.axes)
 
     @property
+    def is_rare(self) -> bool:
+        """A rare-event method: one chunk per (cell, controller)."""
+        return self.method != "mc"
+
+    @property
     def n_chunks(self) -> int:
-        """Chunks per (cell, controller): the last one may be shorter."""
+        """Chunks per (cell, controller): the last one may be shorter (rare methods: 1)."""
+        if self.is_rare:
+            return 1
         return -(-self.episodes // self.chunk_size)
 
     def chunk_episodes(self, chunk: int) -> int:
-        """Episodes in chunk ``chunk`` (all chunk_size but possibly the last)."""
+        """Episodes in chunk ``chunk`` (all chunk_size but possibly the last; rare
+        methods: the sample size)."""
+        if self.is_rare:
+            return self.episodes
         return min(self.chunk_size, self.episodes - chunk * self.chunk_size)
 
     def cells(self) -> list[Cell]:
@@ -162,8 +184,9 @@ class CampaignSpec:
 
     # --- identity ------------------------------------------------------------------------
     def content(self) -> dict[str, Any]:
-        """Everything that changes a result, JSON-ready (the fingerprint's input)."""
-        return {
+        """Everything that changes a result, JSON-ready (the fingerprint's input; the
+        ``rare`` settings only for a rare method, so Monte Carlo campaigns keep theirs)."""
+        out = {
             "task": self.task, "env_id": self.env_id, "env": dict(self.env),
             "forcing": dict(self.forcing),
             "axes": {k: list(v) for k, v in self.axes},
@@ -174,6 +197,9 @@ class CampaignSpec:
             "event": {"quantity": self.event[0], "threshold": self.event[1]},
             "seed": self.seed, "method": self.method,
         }
+        if self.is_rare:
+            out["rare"] = dict(self.rare)
+        return out
 
     @property
     def fingerprint(self) -> str:
@@ -354,6 +380,8 @@ def campaign_from_dict(data: Mapping[str, Any], source: str | os.PathLike = "") 
                           data.get("transient_steps", defaults.get("transient_steps", 0)), 0)
     if transient >= horizon:
         raise ValueError(f"transient_steps={transient} must be below horizon_steps={horizon}")
+    method = check_choice("method", data.get("method", "mc"), METHODS)
+    rare = _rare(data.get("rare"), method, quantity, episodes)
     spec = CampaignSpec(
         name=str(data.get("name", Path(source).stem if source else "campaign")),
         task=defaults["task"], env_id=str(data.get("env_id", "OffshoreCrane-v0")),
@@ -363,7 +391,7 @@ def campaign_from_dict(data: Mapping[str, Any], source: str | os.PathLike = "") 
         event=(quantity, threshold),
         budget=check_real("budget", data.get("budget", 0.01), 0.0, 1.0, low_open=True),
         compare=compare, seed=check_int("seed", data.get("seed", 0), 0),
-        method=check_choice("method", data.get("method", "mc"), METHODS),
+        method=method, rare=rare,
         confidence=check_real("confidence", data.get("confidence", 0.95), 0.0, 1.0,
                               low_open=True, high_open=True),
         numba_threads=check_int("numba_threads", data.get("numba_threads", 1), 1),
@@ -371,6 +399,42 @@ def campaign_from_dict(data: Mapping[str, Any], source: str | os.PathLike = "") 
     )
     spec.env_kwargs(spec.cells()[0])  # the physics of a cell builds (WaveForcing checks)
     return spec
+
+
+def _rare(raw: object, method: str, quantity: str, episodes: int
+          ) -> tuple[tuple[str, Any], ...]:
+    """The validated ``rare:`` section (empty for Monte Carlo)."""
+    if method == "mc":
+        if raw is not None:
+            raise ValueError("rare: is only read with method subset or ams, got method mc")
+        return ()
+    if quantity == "jump":
+        raise ValueError(f"event.quantity='jump' has no threshold to split on: method "
+                         f"{method!r} needs alpha or x")
+    given = _mapping("rare", raw)
+    bad = sorted(set(given) - set(RARE_DEFAULTS))
+    if bad:
+        raise ValueError(f"rare: unknown key(s) {bad}; known are {sorted(RARE_DEFAULTS)}")
+    out = {**RARE_DEFAULTS, **given}
+    out["p0"] = check_real("rare.p0", out["p0"], 0.0, 0.5, low_open=True)
+    out["max_levels"] = check_int("rare.max_levels", out["max_levels"], 1)
+    if method == "ams":
+        from analysis.rare.ams import batch_sizes
+
+        check_int("episodes", episodes, 4)
+        k = out["k"] if out["k"] is not None else max(1, episodes // 10)
+        out["k"] = check_int("rare.k", k, 1)
+        batch_sizes(episodes, out["k"])  # k < n, per batch too (names k)
+    else:
+        check_int("episodes", episodes, 2)
+        n_c = int(round(episodes * out["p0"]))
+        if n_c < 1 or episodes % n_c:
+            raise ValueError(f"episodes * rare.p0 must be a whole divisor of episodes (the "
+                             f"chains of subset simulation), got episodes={episodes}, "
+                             f"p0={out['p0']}")
+        if out["k"] is not None:
+            raise ValueError(f"rare.k={out['k']!r} is an AMS setting; method is {method!r}")
+    return tuple(sorted(out.items()))
 
 
 def load_campaign(path: str | os.PathLike) -> CampaignSpec:

@@ -217,3 +217,63 @@ def test_cli_scheduler_that_does_not_answer_is_a_usage_error(tmp_path, capsys):
                  "--timeout", "2", "--quiet"])
     assert code == 2
     assert "did not answer within 2 s" in capsys.readouterr().err
+
+
+# --- rare-event campaigns ----------------------------------------------------------------
+# two white-noise levels, the crane uncontrolled and with LQR, 40 s paths: P(max |alpha| >
+# 0.03) is ~1e-1..1e-3 there; subset simulation with 100 samples per level
+RARE = {"axes": {"sigma": [0.02, 0.05]}, "controllers": ["zero", "lqr"], "episodes": 100,
+        "horizon_steps": 80, "event": {"quantity": "alpha", "threshold": 0.03},
+        "method": "subset", "rare": {"max_levels": 4}, "budget": 0.05, "seed": 3}
+
+
+def test_rare_campaign_is_one_chunk_per_cell_and_controller(tmp_path):
+    from agents.campaign.chunks import RARE_STATUS, _controller
+    from agents.rare_eval import rare_exceedance
+
+    spec = campaign_from_dict({**RARE, "store": str(tmp_path / "store")}, tmp_path / "r.yaml")
+    ts = tasks(spec)
+    assert spec.n_chunks == 1 and len(ts) == 2 * 2
+    assert {t.seed for t in ts if t.cell == 0} == {chunk_seed(3, 0, 0)}  # paired
+    # interrupted after one chunk: it is kept, the next run computes the other three
+    first = run_campaign(spec, progress=False, max_chunks=1)
+    assert (first.computed, first.completed) == (1, False)
+    second = run_campaign(spec, progress=False)
+    assert (second.already_done, second.computed, second.completed) == (1, 3, True)
+    # a chunk is the library call with the chunk's seed, bitwise
+    t = ts[-1]
+    arrays = ChunkStore(spec).read(t)
+    kwargs = spec.env_kwargs(spec.cells()[t.cell])
+    res = rare_exceedance(spec.env_id, _controller(t.controller, spec.env_id, kwargs), 0.03,
+                          seed=t.seed, n=100, max_levels=4,
+                          env_kwargs={**kwargs, "max_episode_steps": 80})
+    assert arrays["probability"][0] == res.estimate.estimate
+    assert RARE_STATUS[int(arrays["status"][0])] == "estimate"
+    rep = build_report(spec)
+    assert rep.completed and rep.difference is None
+    by = {(r["cell"], r["controller"]): r for r in rep.cells}
+    # physics: the LQR lowers the probability, more noise raises it
+    for cell in (0, 1):
+        assert by[cell, "lqr"]["estimate"] < by[cell, "zero"]["estimate"]
+    assert by[0, "lqr"]["estimate"] < by[1, "lqr"]["estimate"]
+    assert all(0.0 < r["low"] <= r["estimate"] <= r["high"] for r in rep.cells)
+    assert "subset simulation (100 samples per level" in rep.markdown()
+    # the fingerprint holds the rare settings; a Monte Carlo campaign's has none
+    assert spec.content()["rare"] == {"k": None, "max_levels": 4, "p0": 0.1}
+    assert "rare" not in small(tmp_path).content()
+
+
+@pytest.mark.parametrize("changes, match", [
+    ({"event": {"quantity": "jump"}}, "event.quantity='jump'"),
+    ({"rare": {"p0": 0.7}}, "rare.p0"),
+    ({"rare": {"levels": 3}}, r"rare: unknown key\(s\) \['levels'\]"),
+    ({"episodes": 105}, "whole divisor of episodes"),
+    ({"rare": {"k": 5}}, "rare.k=5 is an AMS setting"),
+    ({"method": "ams", "rare": {"k": 100}}, "k must be smaller than n_particles=100"),
+    ({"method": "ams", "rare": {"max_levels": 0}}, "rare.max_levels"),
+    ({"method": "mc"}, "rare: is only read with method subset or ams"),
+])
+def test_rare_campaign_bad_input_names_the_field(tmp_path, changes, match):
+    with pytest.raises(ValueError, match=match):
+        campaign_from_dict({**RARE, **changes, "store": str(tmp_path / "s")},
+                           tmp_path / "r.yaml")
