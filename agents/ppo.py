@@ -289,6 +289,7 @@ def _write_curve(rows: list[dict[str, Any]], out: Path, title: str) -> None:
         if pts:
             ax.plot(*zip(*pts, strict=True), style, label=label, ms=3)
             plotted += 1
+    ax.set_xlim(0, 1.05 * max((float(r["timesteps"]) for r in rows), default=1.0))
     ax.set_xlabel("timesteps")
     ax.set_ylabel("mean episode return")
     if plotted:
