@@ -35,7 +35,7 @@ from agents.evaluate import as_policy
 from offshore_gym.validators import check_choice, check_int, check_real
 
 __all__ = ["METHODS", "StartProblem", "rare_exceedance", "rare_table", "describe",
-           "env_problem"]
+           "env_problem", "start_floor"]
 
 #: The estimators (:mod:`analysis.rare`).
 METHODS = ("subset", "ams", "mc")
@@ -265,6 +265,21 @@ def rare_exceedance(env: Any, controller: object, threshold: float, *,
     n_b, k_b, r = batch_sizes(n, max(1, n // 10) if k is None else k)
     return multilevel_splitting(problem, threshold, n_particles=n_b, k=k_b, batches=r,
                                 seed=seed)
+
+
+def start_floor(env: Any, thresholds: Sequence[float], *, window_start: float = 0.0,
+                env_kwargs: Mapping[str, Any] | None = None) -> dict[str, float] | None:
+    """P(|alpha(0)| > c) = 2 Phi(-c / s) of the env's random start (s its alpha standard
+    deviation, init_std): a lower bound of P(max |alpha| > c) for every controller when
+    the window starts at t = 0 (the score counts alpha(0)); None otherwise or for the
+    barge.  On Calm s = 0.01 rad: 2.7e-3 at 0.03, 5.7e-7 at 0.05."""
+    from scipy.special import ndtr
+
+    prob = env_problem(env, "zero", window_start=window_start, env_kwargs=env_kwargs)
+    if prob.first_scored > 0 or prob.score_name != "alpha":
+        return None
+    s = float(prob.init_std[prob.sea._col])
+    return {f"{c:g}": float(2.0 * ndtr(-float(c) / s)) for c in thresholds}
 
 
 def describe(result: Any, *, max_levels: int) -> dict[str, Any]:

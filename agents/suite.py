@@ -403,10 +403,15 @@ def rare_part(task: Task | str, controllers: Mapping[str, object],
         for c in RARE_THRESHOLDS[task.name]:
             if f"{c:g}" not in table[name] and round(c, 4) in counts:
                 table[name][f"{c:g}"] = {"status": "mc", "count": round(counts[round(c, 4)])}
+    from agents.rare_eval import start_floor
+
+    wall = time.perf_counter() - t0
     return {"method": "subset", "window": task.headline, "n_samples": RARE_SAMPLES,
             "max_levels": RARE_LEVELS, "p0": 0.1, "seed": seed,
             "thresholds": list(RARE_THRESHOLDS[task.name]), "max_count": RARE_MAX_COUNT,
-            "table": table, "wall_seconds": time.perf_counter() - t0}
+            "table": table, "wall_seconds": wall,
+            "start_floor": start_floor(task, RARE_THRESHOLDS[task.name],
+                                       window_start=task.window(task.headline).start)}
 
 
 # --- the suite ---------------------------------------------------------------------------------

@@ -113,16 +113,21 @@ def _rare_section(rare: Mapping[str, Any] | None) -> list[str]:
     ths = [f"{c:g}" for c in rare["thresholds"]]
     lines = ["", f"Rare events (subset simulation, {rare['n_samples']} samples per level, "
              f"p0 = {rare['p0']:g}, at most {rare['max_levels']} levels, window "
-             f"{rare['window']}; where the plain-MC count is below {rare['max_count']}): "
-             r"P(max \|alpha\| > c) [95 % interval] and the Au-Beck CoV; `<` an upper bound "
-             "at the budget's resolution (no sample above c at the last level); "
-             f"{rare['wall_seconds']:.0f} s.", ""]
+             f"{rare['window']}; where the plain-MC count is below {rare['max_count']}; one "
+             "run per controller at its highest threshold, the lower ones read off the same "
+             r"run): P(max \|alpha\| > c) [95 % interval] and the Au-Beck CoV (flagged "
+             "unresolved above 0.5); `<` an upper bound at the budget's resolution (no "
+             f"sample above c at the last level); {rare['wall_seconds']:.0f} s.", ""]
     cols = ["controller"] + [f"P(alpha > {c})" for c in ths] + ["path-steps"]
     lines += [_row(cols), _row(["---"] * len(cols))]
     for c, rows in rare["table"].items():
         steps = sum(int(rows[t].get("path_steps", 0)) for t in ths if t in rows)
         lines.append(_row([c] + [_rare_cell(rows[t]) if t in rows else "-" for t in ths]
                           + [f"{steps:.2g}"]))
+    floor = rare.get("start_floor")
+    if floor:
+        lines.append(_row(["start alone: P(\\|alpha(0)\\| > c), a lower bound"]
+                          + [f"{floor[t]:.2g}" if t in floor else "-" for t in ths] + ["-"]))
     return lines
 
 

@@ -188,3 +188,12 @@ def test_the_batch_actor_returns_what_predict_returns() -> None:
     obs = np.random.default_rng(0).normal(0.0, 2.0, (64, 6))
     np.testing.assert_array_equal(actor(obs), policy.predict(obs, deterministic=True)[0])
     assert rare_eval._batch_actor(damping, trust_pickle=False) is None
+
+
+def test_the_start_alone_bounds_the_probability_from_below() -> None:
+    """P(max |alpha| > c) >= P(|alpha(0)| > c) = 2 Phi(-c / 0.01) on Calm's full window."""
+    from scipy.special import ndtr
+
+    floor = rare_eval.start_floor(ENV, [0.03, 0.05])
+    assert floor == pytest.approx({"0.03": 2 * ndtr(-3.0), "0.05": 2 * ndtr(-5.0)})
+    assert rare_eval.start_floor(ENV, [0.03], window_start=8.0) is None
