@@ -52,5 +52,5 @@ def test_tiny_gallery_renders_every_figure(tmp_path):
         assert ink.mean() > 0.01, f"{name}: {ink.mean():.2%} of the pixels drawn"
         colours = np.unique((img[ink] * 255).astype(np.uint8), axis=0)
         assert len(colours) > 8, f"{name}: {len(colours)} colours"
-    index = (tmp_path / "index.md") if (gallery.write_index(tmp_path, records)) else None
-    assert index is not None and all(n in index.read_text() for n in gallery.expected_figures())
+    index = gallery.write_index(tmp_path, records).read_text()
+    assert all(name in index for name in gallery.expected_figures())
