@@ -499,6 +499,16 @@ class Batch:
         return [t.termination_cause(self.z[i], bool(self.flags[i, F_FAIL]),
                                     bool(self.diverged[i])) for i in range(self.n)]
 
+    def cause_array(self) -> np.ndarray:
+        """:meth:`causes` as an object array (N,): None for the paths that go on, the
+        cause computed only for those that failed or diverged (the vector env's hot step)."""
+        out = np.full(self.n, None, dtype=object)
+        t = self.task
+        for i in np.flatnonzero(self.flags[:, F_FAIL] | self.diverged):
+            out[i] = t.termination_cause(self.z[i], bool(self.flags[i, F_FAIL]),
+                                         bool(self.diverged[i]))
+        return out
+
     @property
     def time(self) -> float:
         return self.k * self.task.dt

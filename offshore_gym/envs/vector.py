@@ -121,6 +121,9 @@ class _OffshoreVectorEnv(RendererOwner, VectorEnv):
         self._mask = np.ones(n, dtype=np.bool_)
         self._mask.setflags(write=False)
         self._saved = np.zeros_like(self._batch.z)
+        # the user order of the mechanical state (spec.to_user's index, computed once)
+        self._user_index = self._task.spec.user_index
+        self._masks = {"_" + key: self._mask for key in _INFO_KEYS}
         self._renderer: Any = None
 
     # --- attributes shared with the single env ------------------------------------------------
@@ -264,26 +267,27 @@ class _OffshoreVectorEnv(RendererOwner, VectorEnv):
         return b.obs.copy(), self._info()
 
     def _info(self) -> dict[str, Any]:
+        # the hot path of every step: fresh arrays of the values, nothing per sub-env in
+        # Python unless it ended (the causes), the masks shared (read-only)
         b = self._batch
         n = self.num_envs
         fx = b.flags[:, F_EXCEED_X].copy()
         fa = b.flags[:, F_EXCEED_A].copy()
+        causes = b.cause_array()
+        failure = np.full(n, None, dtype=object)
+        failure[causes == "non_finite"] = "the state became non-finite (diverged)"
         info = {
             "cost": (fx | fa).astype(np.float64),
             "exceed_x": fx,
             "exceed_alpha": fa,
             "wave_phase": np.full(n, b.wave_phase),
             "time": np.full(n, b.time),
-            "state": self._task.spec.to_user(b.z[:, : self._task.n_mech]),
+            "state": b.z[:, self._user_index],
             "forces": b.u.copy(),
+            "termination": causes,
+            "failure": failure,
         }
-        causes = b.causes()
-        info["termination"] = np.array(causes, dtype=object)
-        info["failure"] = np.array(["the state became non-finite (diverged)"
-                                    if c == "non_finite" else None for c in causes],
-                                   dtype=object)
-        for key in _INFO_KEYS:
-            info["_" + key] = self._mask
+        info.update(self._masks)
         return info
 
     def render(self) -> tuple[np.ndarray, ...] | None:
