@@ -50,10 +50,16 @@ class StartProblem:
     for subset simulation u_0 is the first ``n_mech`` entries of the input vector, for
     Monte Carlo and splitting it is drawn from ``seed`` (one Generator, paths in order).
     Everything else is delegated to the wrapped problem.
+
+    ``start_cap`` (None: off) zeroes the score of every path whose start already has
+    |c(z(0))| > start_cap: subset simulation then estimates P(score > b, |c(z(0))| <= b),
+    the part of P(score > b) the start alone does not decide (:func:`rare_exceedance`,
+    ``split_start``).
     """
 
     def __init__(self, sea: Any, init_std: np.ndarray, seed: int) -> None:
         self.sea = sea
+        self.start_cap: float | None = None
         self.init_std = np.asarray(init_std, dtype=np.float64)
         self.n_mech = self.init_std.size
         self.dim = sea.dim + self.n_mech
@@ -75,11 +81,16 @@ class StartProblem:
         u = np.asarray(u, dtype=np.float64)
         noise, phases = sea.split_normals(u[:, self.n_mech:])
         z = self._starts(u[:, : self.n_mech])
+        started_above = None
+        if self.start_cap is not None:
+            started_above = np.abs(z[:, sea._col] - sea._ref) > self.start_cap
         m = sea.coordinate(z, 0)
         for k in range(sea.n_control):
             sl = np.ascontiguousarray(noise[:, k * sea.n_sub:(k + 1) * sea.n_sub])
             sea.advance_given(z, k, sl, phases)
             np.maximum(m, sea.coordinate(z, k + 1), out=m)
+        if started_above is not None:
+            m[started_above] = 0.0
         return m
 
 
@@ -184,7 +195,7 @@ def rare_exceedance(env: Any, controller: object, threshold: float, *,
                     k: int | None = None, max_levels: int = 20,
                     env_kwargs: Mapping[str, Any] | None = None,
                     trust_pickle: bool = False, lower: Sequence[float] = (),
-                    score: str = "auto") -> Any:
+                    score: str = "auto", split_start: bool = False) -> Any:
     """P(max |alpha| over the window > threshold) of ``controller`` on ``env``.
 
     Parameters
@@ -224,6 +235,13 @@ def rare_exceedance(env: Any, controller: object, threshold: float, *,
         (``result.lower``); ignored by the other methods.
     score : {"auto", "alpha", "x"}
         The coordinate whose running max is thresholded (auto: alpha for the crane).
+    split_start : bool
+        Subset simulation, crane, window from t = 0: write P(score > b) = P(|alpha(0)| > b)
+        + P(score > b, |alpha(0)| <= b), the first term exact (2 Phi(-b / init_std),
+        :func:`start_floor`), the second by subset simulation on the capped score
+        (:class:`StartProblem`).  When the start decides most of the probability (a good
+        controller on a calm sea) the result's CoV is the remainder's times its share.
+        ``lower`` is then ignored.
 
     Returns
     -------
@@ -256,6 +274,17 @@ def rare_exceedance(env: Any, controller: object, threshold: float, *,
     problem = env_problem(task if task is not None else env, controller, window_start=start,
                           env_kwargs=env_kwargs, seed=seed, trust_pickle=trust_pickle,
                           score=score)
+    if split_start:
+        if method != "subset":
+            raise ValueError(f"split_start needs method='subset', got method={method!r}")
+        floor = _floor(problem, [threshold])
+        if floor is None:
+            raise ValueError("split_start needs the crane's alpha score counted from t = 0 "
+                             f"(window_start=0), got window_start={start}")
+        problem.start_cap = threshold
+        rest = subset_simulation(problem, threshold, n_samples=n, p0=p0,
+                                 max_levels=max_levels, seed=seed)
+        return _plus_floor(rest, floor[f"{threshold:g}"])
     if method == "mc":
         return monte_carlo(problem, threshold, n_paths=n, batch=min(n, 1024), seed=seed)
     if method == "subset":
@@ -273,13 +302,42 @@ def start_floor(env: Any, thresholds: Sequence[float], *, window_start: float = 
     deviation, init_std): a lower bound of P(max |alpha| > c) for every controller when
     the window starts at t = 0 (the score counts alpha(0)); None otherwise or for the
     barge.  On Calm s = 0.01 rad: 2.7e-3 at 0.03, 5.7e-7 at 0.05."""
-    from scipy.special import ndtr
-
     prob = env_problem(env, "zero", window_start=window_start, env_kwargs=env_kwargs)
+    return _floor(prob, thresholds)
+
+
+def _floor(prob: StartProblem, thresholds: Sequence[float]) -> dict[str, float] | None:
     if prob.first_scored > 0 or prob.score_name != "alpha":
         return None
     s = float(prob.init_std[prob.sea._col])
-    return {f"{c:g}": float(2.0 * ndtr(-float(c) / s)) for c in thresholds}
+    return {f"{c:g}": float(2.0 * _ndtr(-float(c) / s)) for c in thresholds}
+
+
+def _ndtr(x: float) -> float:
+    """The standard normal CDF."""
+    from scipy.special import ndtr
+
+    return float(ndtr(x))
+
+
+def _plus_floor(rest: Any, floor: float) -> Any:
+    """floor + the remainder's estimate: the interval shifted by the exact floor, the CoV
+    the remainder's standard deviation over the sum (for a remainder of 0, the upper end's
+    half-width over 1.96 stands for it)."""
+    import dataclasses
+
+    from offshore_gym.stats import Estimate
+
+    e = rest.estimate
+    p = floor + e.estimate
+    if e.estimate > 0.0 and math.isfinite(rest.cov):
+        cov = e.estimate * rest.cov / p
+    else:
+        cov = (e.high - e.low) / (2.0 * 1.96 * p)
+    return dataclasses.replace(rest, method="subset+start",
+                               estimate=Estimate(p, floor + e.low, floor + e.high,
+                                                 e.confidence),
+                               cov=cov, start_floor=floor, remainder=e)
 
 
 def describe(result: Any, *, max_levels: int) -> dict[str, Any]:
@@ -300,12 +358,15 @@ def describe(result: Any, *, max_levels: int) -> dict[str, Any]:
            "completed": d["completed"], "method": d["method"]}
     if out["status"] == "upper bound":
         out["level"] = d["levels"][-2] if len(d["levels"]) > 1 else None
+    if d.get("start_floor") is not None:
+        out["start_floor"], out["remainder"] = d["start_floor"], d["remainder"]
     return out
 
 
 def rare_table(env: Any, controllers: Mapping[str, object], thresholds: Sequence[float], *,
                method: str = "subset", seed: int = 0, n: int = 500, max_levels: int = 6,
-               window: str | None = None, progress: bool = False) -> dict[str, Any]:
+               window: str | None = None, progress: bool = False,
+               split_start: bool = False) -> dict[str, Any]:
     """:func:`rare_exceedance` of every controller at every threshold, as plain types.
 
     Subset simulation runs once per controller, at the highest threshold, and reads the
@@ -314,6 +375,7 @@ def rare_table(env: Any, controllers: Mapping[str, object], thresholds: Sequence
     and the next lower one is run instead.  Other methods run each threshold, a higher
     threshold being bounded by monotonicity (P(score > c) is non-increasing in c) once a
     lower one's upper end is below the budget's resolution p0^(max_levels - 1).
+    ``split_start`` (:func:`rare_exceedance`) runs each threshold too.
 
     Returns ``{controller: {str(threshold): describe(...) + {"wall_seconds"}}}``; a
     threshold the levels cannot reach is ``{"status": "not reached", "level": L,
@@ -334,9 +396,10 @@ def rare_table(env: Any, controllers: Mapping[str, object], thresholds: Sequence
     try:
         for name, ctrl in controllers.items():
             out[name] = {}
-            run = _one_run if method == "subset" else _each_threshold
+            run = _one_run if method == "subset" and not split_start else _each_threshold
+            kw = {"split_start": True} if split_start else {}
             run(out[name], env, ctrl, ths, method=method, seed=seed, n=n,
-                max_levels=max_levels, window=window)
+                max_levels=max_levels, window=window, **kw)
             if bar is not None:
                 bar.update()
     except KeyboardInterrupt:
@@ -418,8 +481,13 @@ def fmt(row: Mapping[str, Any]) -> str:
         # CoV > 0.5: the budget does not resolve the probability (the interval spans more
         # than a factor 7, and a subset run's small-sample skew is large)
         flag = " (unresolved: CoV > 0.5)" if row["cov"] > RESOLVED_COV else ""
+        rest = ""
+        if row.get("remainder") is not None:  # split_start: the simulated part
+            r = row["remainder"]
+            rest = (f"; rest {r['estimate']:.2g} [{r['low']:.2g}, {r['high']:.2g}]"
+                    if r["estimate"] > 0 else f"; rest < {r['high']:.2g}")
         return (f"{row['estimate']:.2g} [{row['low']:.2g}, {row['high']:.2g}] "
-                f"CoV {row['cov']:.2f}{flag}")
+                f"CoV {row['cov']:.2f}{rest}{flag}")
     if row["status"] == "upper bound":
         if row.get("from_threshold") is not None:
             return f"< {row['high']:.2g} (<= P(> {row['from_threshold']:g}): not run)"

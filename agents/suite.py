@@ -365,9 +365,11 @@ RARE_THRESHOLDS: dict[str, tuple[float, ...]] = {"Calm": (0.03, 0.05, 0.1)}
 #: A controller's threshold gets a rare-event estimate when its plain-MC count is below this.
 RARE_MAX_COUNT = 10
 #: Subset simulation budget: samples per level, most levels (p0 = 0.1: down to ~1e-7).
-#: 1000 samples give CoV ~0.45 at P ~ 6e-7 (200 gave ~1, unresolved); one run per
-#: controller at its highest threshold, the lower ones read off it (rare_eval.rare_table).
-RARE_SAMPLES, RARE_LEVELS = 1000, 7
+#: With the window from t = 0 the start's exact share 2 Phi(-c / init_std) is split off
+#: (rare_eval.rare_exceedance, split_start) and only the rest is simulated: 300 samples
+#: resolve every Calm controller (plain subset needed 1000 for CoV ~0.45 at 6e-7, and its
+#: Au-Beck CoV was optimistic there).
+RARE_SAMPLES, RARE_LEVELS = 300, 7
 #: PPO zips trained on a task's env but not named after the task (Calm = the default env).
 RARE_EXTRA_PPO = {"Calm": {"ppo_crane": Path(__file__).parent / "policies" / "ppo_crane.zip"}}
 
@@ -389,7 +391,11 @@ def rare_part(task: Task | str, controllers: Mapping[str, object],
     for name, path in RARE_EXTRA_PPO.get(task.name, {}).items():
         if path.exists() and name not in ctrls:
             ctrls[name] = str(path)
+    from agents.rare_eval import start_floor
+
     t0 = time.perf_counter()
+    floor = start_floor(task, RARE_THRESHOLDS[task.name],
+                        window_start=task.window(task.headline).start)
     table: dict[str, Any] = {}
     for name, ctrl in ctrls.items():
         counts = {round(row["threshold"], 4): row["estimate"] * n_episodes
@@ -398,20 +404,17 @@ def rare_part(task: Task | str, controllers: Mapping[str, object],
                if counts.get(round(c, 4), 0.0) < RARE_MAX_COUNT - 0.5]
         if ths:
             table.update(rare_table(task, {name: ctrl}, ths, seed=seed, n=RARE_SAMPLES,
-                                    max_levels=RARE_LEVELS, progress=progress))
+                                    max_levels=RARE_LEVELS, progress=progress,
+                                    split_start=floor is not None))
         table.setdefault(name, {})
         for c in RARE_THRESHOLDS[task.name]:
             if f"{c:g}" not in table[name] and round(c, 4) in counts:
                 table[name][f"{c:g}"] = {"status": "mc", "count": round(counts[round(c, 4)])}
-    from agents.rare_eval import start_floor
-
-    wall = time.perf_counter() - t0
-    return {"method": "subset", "window": task.headline, "n_samples": RARE_SAMPLES,
+    return {"method": "subset" if floor is None else "subset+start",
+            "window": task.headline, "n_samples": RARE_SAMPLES,
             "max_levels": RARE_LEVELS, "p0": 0.1, "seed": seed,
             "thresholds": list(RARE_THRESHOLDS[task.name]), "max_count": RARE_MAX_COUNT,
-            "table": table, "wall_seconds": wall,
-            "start_floor": start_floor(task, RARE_THRESHOLDS[task.name],
-                                       window_start=task.window(task.headline).start)}
+            "table": table, "wall_seconds": time.perf_counter() - t0, "start_floor": floor}
 
 
 # --- the suite ---------------------------------------------------------------------------------

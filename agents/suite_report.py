@@ -111,11 +111,17 @@ def _rare_section(rare: Mapping[str, Any] | None) -> list[str]:
     if not rare:
         return []
     ths = [f"{c:g}" for c in rare["thresholds"]]
+    if rare.get("method") == "subset+start":
+        how = ("P = P(\\|alpha(0)\\| > c) (exact, the start alone) + the rest P(max > c, "
+               "\\|alpha(0)\\| <= c) by subset simulation, each threshold its own run; the "
+               "CoV is the rest's standard deviation over P")
+    else:
+        how = ("one run per controller at its highest threshold, the lower ones read off "
+               "the same run; the Au-Beck CoV")
     lines = ["", f"Rare events (subset simulation, {rare['n_samples']} samples per level, "
              f"p0 = {rare['p0']:g}, at most {rare['max_levels']} levels, window "
-             f"{rare['window']}; where the plain-MC count is below {rare['max_count']}; one "
-             "run per controller at its highest threshold, the lower ones read off the same "
-             r"run): P(max \|alpha\| > c) [95 % interval] and the Au-Beck CoV (flagged "
+             f"{rare['window']}; where the plain-MC count is below {rare['max_count']}; "
+             f"{how}): P(max \\|alpha\\| > c) [95 % interval] and the CoV (flagged "
              "unresolved above 0.5); `<` an upper bound at the budget's resolution (no "
              f"sample above c at the last level); {rare['wall_seconds']:.0f} s.", ""]
     cols = ["controller"] + [f"P(alpha > {c})" for c in ths] + ["path-steps"]

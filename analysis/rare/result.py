@@ -47,6 +47,9 @@ class RareResult:
     lower : list of dict
         Subset simulation: P(score > c) of the lower thresholds asked for, from the same
         run, as ``{"threshold", "estimate", "low", "high", "cov"}``.
+    start_floor, remainder : float and Estimate, optional
+        ``agents.rare_eval`` with ``split_start``: the exact part P(|c(z(0))| > b) the
+        start decides and the estimated rest (``estimate`` is their sum).
     """
 
     method: str
@@ -60,6 +63,8 @@ class RareResult:
     completed: bool = True
     batch_estimates: np.ndarray = field(default_factory=lambda: np.zeros(0))
     lower: list[dict[str, float]] = field(default_factory=list)
+    start_floor: float | None = None
+    remainder: Estimate | None = None
 
     def to_dict(self) -> dict[str, object]:
         """Plain types for JSON: the estimate as ``{"estimate", "low", "high"}``."""
@@ -75,6 +80,8 @@ class RareResult:
             "completed": self.completed,
             "batch_estimates": np.asarray(self.batch_estimates).tolist(),
             "lower": list(self.lower),
+            "start_floor": self.start_floor,
+            "remainder": None if self.remainder is None else self.remainder.to_dict(),
         }
 
 

@@ -197,3 +197,31 @@ def test_the_start_alone_bounds_the_probability_from_below() -> None:
     floor = rare_eval.start_floor(ENV, [0.03, 0.05])
     assert floor == pytest.approx({"0.03": 2 * ndtr(-3.0), "0.05": 2 * ndtr(-5.0)})
     assert rare_eval.start_floor(ENV, [0.03], window_start=8.0) is None
+
+
+@pytest.mark.slow
+def test_split_start_is_the_exact_start_share_plus_the_simulated_rest() -> None:
+    """P(max|alpha| > c) = 2 Phi(-c / 0.01) + P(max > c, |alpha(0)| <= c): against plain
+    MC at p ~ 1.5e-2 with LQR+ff on the short episode, where the start decides most of it
+    (measured: 0.0137 CoV 0.05 = 0.0124 + rest, MC 0.0148 CoV 0.13)."""
+    from agents.lqr import LQRController
+    from agents.suite_episodes import make_vector_env
+
+    venv = make_vector_env(ENV, 1, SHORT)
+    try:
+        ctrl = LQRController.from_env(venv, feedforward=True)
+    finally:
+        venv.close()
+    c = 0.025
+    floor = rare_eval.start_floor(ENV, [c], env_kwargs=SHORT)[f"{c:g}"]
+    split = rare_exceedance(ENV, ctrl, c, n=200, seed=5, env_kwargs=SHORT, split_start=True)
+    mc = rare_exceedance(ENV, ctrl, c, method="mc", n=4000, seed=6, env_kwargs=SHORT)
+    p, p_mc = split.estimate.estimate, mc.estimate.estimate
+    assert split.method == "subset+start" and split.start_floor == pytest.approx(floor)
+    assert split.estimate.low >= floor and p == pytest.approx(floor + split.remainder.estimate)
+    sd = math.hypot(p * split.cov, p_mc * mc.cov)
+    assert abs(p - p_mc) < 3.0 * sd, (p, p_mc, sd)
+    with pytest.raises(ValueError, match="split_start needs method='subset'"):
+        rare_exceedance(ENV, ctrl, c, method="ams", env_kwargs=SHORT, split_start=True)
+    with pytest.raises(ValueError, match="window_start=0"):
+        rare_exceedance(ENV, ctrl, c, window_start=8.0, env_kwargs=SHORT, split_start=True)
