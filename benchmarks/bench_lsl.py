@@ -191,7 +191,12 @@ def lattice_sweep(budgets=(4, 8, 16, 32, 64), spans=(3.0, 3.5, 4.0),
 
 
 def speed_at_equal_l1(args) -> None:
-    """Part 3: Monte Carlo paths (x2 each run) until its L1 reaches the mixture's."""
+    """Part 3: Monte Carlo paths (x2 each run) until its L1 reaches the mixture's.
+
+    On a shared machine the load changes between runs, so from 64 000 paths on the mixture
+    is timed again right after each Monte Carlo run and the ratio is taken between the two
+    neighbouring runs; wall time and process CPU time (all threads) are both printed.
+    """
     forcing = WaveForcing(sigma=SIGMA_PRESETS["small"])
     crane = CraneParams()
     z_eq = equilibrium(crane, forcing.mean_force)
@@ -202,21 +207,29 @@ def speed_at_equal_l1(args) -> None:
     m_ref = _hist(ref, edges)
     half = args.n_ref // 2
     floor = 0.5 * _l1(_hist(ref[:half], edges), _hist(ref[half:], edges))
-    t = time.perf_counter()
-    res = propagate(crane, forcing, GaussianMixture.single(z_eq, cov), 0.0,
-                    3 * forcing.wave_period, LSLOptions(), record_every=64)
-    wall_lsl = time.perf_counter() - t
+
+    def mixture():
+        t, c = time.perf_counter(), time.process_time()
+        res = propagate(crane, forcing, GaussianMixture.single(z_eq, cov), 0.0,
+                        3 * forcing.wave_period, LSLOptions(), record_every=64)
+        return res, time.perf_counter() - t, time.process_time() - c
+
+    res, wall_lsl, cpu_lsl = mixture()
     l1_lsl = _l1(_mixture_mass(res.mixtures[-1], (0, 1), edges), m_ref)
     print(f"crane (X, alpha) at 3 T_w: mixture (default options) L1 = {l1_lsl:.4f} in "
-          f"{wall_lsl:.2f} s; reference {args.n_ref} paths, its own L1 ~ {floor:.4f}")
+          f"{wall_lsl:.2f} s wall, {cpu_lsl:.2f} s CPU; reference {args.n_ref} paths, its own "
+          f"L1 ~ {floor:.4f}")
     n = 1000
     while n <= args.n_ref:  # independent seeds: up to as many paths as the reference
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         snap = _monte_carlo(crane, forcing, z_eq, cov, n, 3, [0, 1], args.seed + n, dt_mc)[3]
-        wall = time.perf_counter() - t
+        wall, cpu = time.perf_counter() - t, time.process_time() - c
+        if n >= 64_000:  # the mixture again, under the same load
+            _, wall_lsl, cpu_lsl = mixture()
         l1 = _l1(_hist(snap, edges), m_ref)
-        print(f"Monte Carlo {n:>8d} paths: L1 = {l1:.4f} in {wall:.2f} s "
-              f"(MC time / mixture time = {wall / wall_lsl:.2f})", flush=True)
+        print(f"Monte Carlo {n:>8d} paths: L1 = {l1:.4f} in {wall:.2f} s wall, {cpu:.2f} s CPU; "
+              f"mixture {wall_lsl:.2f} s / {cpu_lsl:.2f} s; MC / mixture = {wall / wall_lsl:.2f} "
+              f"(wall), {cpu / cpu_lsl:.2f} (CPU)", flush=True)
         if l1 <= l1_lsl:
             break
         n *= 2

@@ -7,12 +7,12 @@ have one stable fixed point (m*, P*), the Gaussian closure (equivalent lineariza
 every component relaxes to it whatever its start: with the weights fixed between splits
 and merges the mixture collapses back to one Gaussian at stationarity, and the split/merge
 turnover at the component cap only churns (measured on the Duffing oscillator of
-benchmarks/bench_lsl.py --part duffing: after 60 s all 64 components sit within 0.15 of the
-origin, their covariances within 3 % of P*).  A mixture can be stationary only if its components do
-not move, so the stationary density is built the way the stationary-FPK Gaussian-mixture
-methods do (components at fixed locations, weights from the stationary Fokker-Planck
-equation; Terejanu, Singla, Singh and Scott, J. Guid. Control Dyn. 31(6), 2008, their
-weight-update problem with d p / d t = 0):
+benchmarks/bench_lsl.py --part duffing: after 60 s all 64 components sit within 0.15 of
+the origin, their covariances within 3 % of P*).  A mixture can be stationary only if its
+components do not move, so the stationary density is built with components at fixed
+locations and weights from the stationary Fokker-Planck equation (Terejanu, Singla, Singh
+and Scott, J. Guid. Control Dyn. 31(6), 2008: their weight-update problem with
+d p / d t = 0):
 
 1. **Locations.**  The fixed point (m*, P*) of the single-Gaussian moment equations (a root
    of d mu/dt = 0, d P/dt = 0 found from the current moments).  The *nonlinear coordinates*
@@ -51,7 +51,14 @@ Measured on the hardening Duffing oscillator of benchmarks/bench_lsl.py (exact v
 0.4679; the Gaussian closure -7.20 %, tail P(|X| > b_1e-3) x4.83), with span 3.5 and
 c = 1: budgets 4 / 8 / 16 / 32 / 64 give var X -6.44 / -3.44 / -0.02 / -0.00 / +0.00 %,
 var X' 0.00 % (all), tail x4.44 / x2.84 / x1.03 / x1.00 / x1.00 (spans 3 and 4, c = 0.5 and
-0.7 were worse or not monotone in the budget; benchmarks/bench_lsl.py --part duffing).
+0.7 were worse or not monotone in the budget; benchmarks/bench_lsl.py --part lattice).
+
+Limits.  With two nonlinear coordinates the lattice is a tensor grid (8 x 8 for K = 64)
+and less accurate: Duffing plus quadratic drag D = 0.1 (no exact law; a 20 000-path Monte
+Carlo run over 30 - 40 s as reference) gives var X 0.338 (Monte Carlo 0.343, one Gaussian
+0.316) but var X' +4.5 % (one Gaussian -1.1 %) and P(|X| > 1.6) 3.6e-3 (Monte Carlo
+4.9e-4, one Gaussian 4.4e-3).  Problems with a wave have no stationary density (their
+long-time law is periodic) and are not handled here.
 """
 
 from __future__ import annotations
