@@ -349,15 +349,23 @@ def describe(result: Any, *, max_levels: int) -> dict[str, Any]:
       (a bound at the budget's resolution, not a rigorous one) and ``level`` the last
       intermediate level reached;
     * ``"not reached"`` (from :func:`rare_table`): the levels stalled at ``level``.
+
+    With ``split_start`` (a start floor and a simulated rest) a rest of 0 whose bound
+    exceeds the floor is an ``"upper bound"`` (floor + the rest's bound); one below the
+    floor leaves an ``"estimate"`` fixed by the exact floor.
     """
     d = result.to_dict()
     p = d["probability"]
-    out = {"status": "estimate" if p["estimate"] > 0 else "upper bound",
+    positive = p["estimate"] > 0
+    if d.get("start_floor") is not None and d["remainder"]["estimate"] == 0.0:
+        positive = d["start_floor"] >= d["remainder"]["high"]
+    out = {"status": "estimate" if positive else "upper bound",
            "estimate": p["estimate"], "low": p["low"], "high": p["high"], "cov": d["cov"],
            "levels": d["levels"], "n_levels": d["n_levels"], "path_steps": d["path_steps"],
            "completed": d["completed"], "method": d["method"]}
     if out["status"] == "upper bound":
         out["level"] = d["levels"][-2] if len(d["levels"]) > 1 else None
+        out["estimate"], out["low"] = 0.0, 0.0
     if d.get("start_floor") is not None:
         out["start_floor"], out["remainder"] = d["start_floor"], d["remainder"]
     return out

@@ -225,3 +225,16 @@ def test_split_start_is_the_exact_start_share_plus_the_simulated_rest() -> None:
         rare_exceedance(ENV, ctrl, c, method="ams", env_kwargs=SHORT, split_start=True)
     with pytest.raises(ValueError, match="window_start=0"):
         rare_exceedance(ENV, ctrl, c, window_start=8.0, env_kwargs=SHORT, split_start=True)
+
+
+def test_a_split_result_with_no_rest_above_its_floor_is_an_upper_bound() -> None:
+    from analysis.rare import RareResult
+    from offshore_gym.stats import Estimate
+
+    rest = RareResult("subset", 0.1, Estimate(0.0, 0.0, 4e-9), math.inf, 7, 10,
+                      np.array([0.02, 0.06, 0.1]), np.array([0.1, 0.1, 0.0]))
+    tiny = rare_eval.describe(rare_eval._plus_floor(rest, 1.5e-23), max_levels=7)
+    assert tiny["status"] == "upper bound" and tiny["high"] == pytest.approx(4e-9)
+    assert rare_eval.fmt(tiny) == "< 4e-09 (levels reached 0.06)"
+    big = rare_eval.describe(rare_eval._plus_floor(rest, 5.7e-7), max_levels=7)
+    assert big["status"] == "estimate" and big["low"] == 5.7e-7 and big["cov"] < 0.01
