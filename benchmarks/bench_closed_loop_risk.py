@@ -17,6 +17,11 @@ its excess over the irreducible mean q (1 - q), i.e. mean (p - q)^2 --,
 AUC (label q > 1/2, and on the uncertain states label q > median), cost per state in a
 batch of 256 (process CPU time and wall time; the machine is shared).
 
+A PPO policy is linearized by the analytic batched MLP Jacobian
+(:class:`analysis.risk.closed_loop_mlp.MLPPolicy` over the live torch weights,
+:func:`agents.learners.closed_loop_risk.torch_policy_of`); ``--jacobian torch-func`` uses
+``torch.func.vmap(jacrev)`` instead (the earlier path, for the cost comparison).
+
 Usage: ``python benchmarks/bench_closed_loop_risk.py --out results/closed_loop_risk``.
 """
 
@@ -74,6 +79,8 @@ def main() -> None:
     ap.add_argument("--critic-envs", type=int, default=48)
     ap.add_argument("--ppo", type=Path, default=None,
                     help="an SB3 PPO zip: study its closed loop instead of the LQR+ff's")
+    ap.add_argument("--jacobian", choices=("analytic", "torch-func"), default="analytic",
+                    help="how an MLP policy is linearized (PPO only)")
     ap.add_argument("--out", type=Path, default=Path("results/closed_loop_risk"))
     args = ap.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
@@ -88,7 +95,8 @@ def main() -> None:
 
         from agents.learners.closed_loop_risk import torch_policy_of
 
-        policy = ctrl = torch_policy_of(PPO.load(args.ppo, device="cpu"))
+        policy = ctrl = torch_policy_of(PPO.load(args.ppo, device="cpu"),
+                                        analytic=args.jacobian == "analytic")
         label = f"PPO {args.ppo.stem}"
 
     t0 = time.perf_counter()

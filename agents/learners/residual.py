@@ -26,7 +26,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from offshore_gym.validators import check_real
 
-__all__ = ["ResidualPolicy", "ResidualVecEnv", "base_controller"]
+__all__ = ["ResidualPolicy", "ResidualVecEnv", "base_controller", "residual_wrapper"]
 
 
 def base_controller(env_id: str, kind: str = "lqr_ff") -> tuple[Any, dict[str, Any]]:
@@ -120,3 +120,12 @@ class ResidualPolicy:
 
     def __repr__(self) -> str:
         return f"ResidualPolicy({self.name}, scale={self.scale:g}, base={self.base!r})"
+
+
+def residual_wrapper(venv: VecEnv, task: str, scale: float = 1.0,
+                     base: str = "lqr_ff") -> ResidualVecEnv:
+    """:class:`ResidualVecEnv` on the tuned ``base`` of ``task`` (a suite task name or id):
+    the form rl-zoo3's ``vec_env_wrapper`` hyperparameter calls, ``wrapper(venv, **kwargs)``
+    (``vec_env_wrapper: [{agents.learners.residual.residual_wrapper: {task: ...}}]``)."""
+    ctrl, _ = base_controller(task, base)
+    return ResidualVecEnv(venv, ctrl, scale)

@@ -230,6 +230,11 @@ def test_residual_env_adds_the_correction_to_the_base_and_clips():
         env.step(np.full((2, 2), np.nan, np.float32))
     with pytest.raises(ValueError, match="scale"):
         ResidualVecEnv(inner, base, scale=0.0)
+    from agents.learners.residual import residual_wrapper  # the rl-zoo3 vec_env_wrapper form
+
+    zoo = residual_wrapper(inner, "LimitedTagline", scale=0.5)
+    assert zoo.scale == 0.5
+    np.testing.assert_array_equal(zoo.base(obs), base(obs))
 
 
 def test_residual_policy_is_the_base_at_zero_correction():
