@@ -56,7 +56,18 @@ def chol_psd(a, out):
             s = a[i, j]
             for k in range(j):
                 s -= out[i, k] * out[j, k]
-            out[i, j] = s / ljj
+            lij = s / ljj
+            # an indefinite input (the RK4 stages from a nearly singular P, e.g. the first
+            # steps from P = 0, lose definiteness at rounding level) can give |l_ij| far
+            # above the row's remaining variance r = a_ii - sum_k<j l_ik^2, i.e. cubature
+            # points ~ r / sqrt(pivot) away (issue 14); clamp l_ij^2 <= r (the factor of a
+            # nearby PSD matrix).  Inactive whenever every pivot stays positive (a PD input).
+            r = a[i, i]
+            for k in range(j):
+                r -= out[i, k] * out[i, k]
+            if lij * lij > r:
+                lij = math.copysign(math.sqrt(max(r, 0.0)), lij)
+            out[i, j] = lij
     return neg
 
 

@@ -51,10 +51,16 @@ def gaussian_expectations(m: np.ndarray, s: np.ndarray) -> dict[str, np.ndarray]
     """
     m = np.asarray(m, dtype=np.float64)
     s = np.asarray(s, dtype=np.float64)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        r = np.where(s > 0, m / np.where(s > 0, s, 1.0), np.sign(m) * np.inf)
-    sgn = np.where(np.isinf(r), np.sign(r), 2.0 * ndtr(r) - 1.0)
-    phi = np.where(np.isinf(r), 0.0, np.exp(-0.5 * np.where(np.isinf(r), 0.0, r) ** 2) / _SQRT_2PI)
+    # s = 0 (a Dirac, e.g. a deterministic start P = 0) or |m/s| overflowing: the limits
+    # 2 Phi(r) - 1 -> sign(m), phi(r) -> 0.  The limit is taken on m, not on r = +-inf:
+    # for m = 0 = s, sign(m) * inf is NaN (what made propagate non-finite from P = 0 with a
+    # zero mean coordinate, issue 14); sign(0) = 0 gives E[X|X|] = E[|X|] = 0, exact.
+    degenerate = ~(s > 0)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        r = np.where(degenerate, 0.0, m / np.where(degenerate, 1.0, s))
+    limit = degenerate | np.isinf(r)
+    sgn = np.where(limit, np.sign(m), 2.0 * ndtr(r) - 1.0)
+    phi = np.where(limit, 0.0, np.exp(-0.5 * np.where(limit, 0.0, r) ** 2) / _SQRT_2PI)
     return {
         "x2": m * m + s * s,
         "x3": m**3 + 3.0 * m * s * s,

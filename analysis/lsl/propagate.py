@@ -33,6 +33,13 @@ a halving changes the results by less than tol (each halving divides the error b
 The single-Gaussian kernel of :func:`analysis.lsl.risk.lsl_risk` has no
 positive-definiteness repair (its factorization tolerates a singular P; over short
 horizons none is needed).
+A deterministic start (P = 0, a Dirac) is supported: the covariance grows from zero under
+the noise; the first RK4 stages are then singular or indefinite at rounding level, which
+the closed-form expectations (sign(0) = 0 limits) and the cubature's factorization
+(:func:`analysis.lsl._kernels.chol_psd`, entries clamped to the row's variance) handle; for
+the crane the first step typically counts one repair (an eigenvalue ~ -1e-9 of the largest
+floored).  Tests: the linear barge from P = 0 matches the exact Lyapunov transient, and
+the nonlinear models from P = 0 are the limit of N(mu, delta I) as delta -> 0.
 
 Adaptation after every step: a component whose spread s = largest eigenvalue of
 D^-1 P_i D^-1 (D = diag of the per-coordinate scales, :func:`default_scales`) exceeds

@@ -578,3 +578,118 @@ def test_linear_system_with_weight_updates_keeps_exact_moments(scheme):
     np.testing.assert_allclose(res.means()[-1], mu_x, rtol=tol, atol=tol * np.abs(mu_x).max())
     np.testing.assert_allclose(res.covariances()[-1], p_x, rtol=tol,
                                atol=tol * np.abs(p_x).max())
+
+
+# --- a deterministic start: P(t0) = 0 (issue 14) ----------------------------------------------
+def _dirac(z0):
+    z0 = np.asarray(z0, dtype=np.float64)
+    return GaussianMixture.single(z0, np.zeros((z0.size, z0.size)))
+
+
+@pytest.mark.parametrize("stationary", [True, False])
+def test_dirac_start_linear_barge_matches_the_exact_lyapunov_transient(stationary):
+    # from P = 0 the covariance grows under the noise, P(t) = P_inf - e^{At} P_inf e^{A^T t};
+    # a zero mean coordinate used to give sign(0) * inf = NaN in the closed-form E[V|V|]
+    # and propagate raised FloatingPointError at t = dt.  Measured relative errors of the
+    # default RK4 step T_w / 64 at t = 1, 2 s: covariance 9.6e-7, 2.3e-7, mean 5.6e-7
+    bp = _linear_barge()
+    opts = LSLOptions(stationary=stationary)
+    for forcing, eps in ((WaveForcing(sigma=0.01), None), (WaveForcing(wave_amplitude=0.0), 1e5)):
+        eps_used = forcing.epsilon if eps is None else eps
+        for z0 in ([0.0, 0.0], [0.3, 0.0]):
+            res = propagate(bp, forcing, _dirac(z0), 0.0, 2.0, opts, eps=eps)
+            assert res.stats["repairs"] == 0 and res.stats["splits"] == 0
+            for t in (1.0, 2.0):
+                i = int(np.argmin(np.abs(res.times - t)))
+                assert res.times[i] == pytest.approx(t, abs=1e-12)
+                mu_x, p_x, _ = _linear_exact(bp, forcing, eps_used, np.array(z0),
+                                             np.zeros((2, 2)), 0.0, t)
+                np.testing.assert_allclose(res.covariances()[i], p_x, rtol=3e-6,
+                                           atol=3e-6 * np.abs(p_x).max())
+                scale = max(np.abs(mu_x).max(), math.sqrt(p_x.max()))
+                np.testing.assert_allclose(res.means()[i], mu_x, rtol=3e-6, atol=3e-6 * scale)
+
+
+def test_dirac_start_crane_matches_the_linearized_lyapunov_transient():
+    # small noise at the equilibrium: the transient of the linearization, up to the
+    # nonlinearity's relative O(3 c3 var X / c1) (as in the stationary test above) and the
+    # RK4 error (measured 5.6e-6 / 1.4e-5 on the diagonal at t = 1 / 2 s)
+    cp = CraneParams()
+    forcing = WaveForcing(wave_amplitude=0.0)
+    eps = 1.0e4
+    z_eq = equilibrium(cp, 0.0)
+    a, b = jacobian(cp, z_eq)
+    p_inf = solve_continuous_lyapunov(a, -eps**2 * np.outer(b[:, 0], b[:, 0]))
+    res = propagate(cp, forcing, _dirac(z_eq), 0.0, 2.0, LSLOptions(), eps=eps)
+    assert res.stats["splits"] == 0
+    for t in (1.0, 2.0):
+        i = int(np.argmin(np.abs(res.times - t)))
+        e = expm(a * t)
+        p_t = p_inf - e @ p_inf @ e.T
+        cov = res.covariances()[i]
+        nl = 3.0 * cp.c3 * p_t[0, 0] / cp.c1
+        np.testing.assert_allclose(res.means()[i], z_eq, atol=1e-12)
+        d = np.abs(np.diag(cov) / np.diag(p_t) - 1.0)
+        assert np.all(d < 3.0 * nl + 3e-5), (d, nl)
+
+
+@pytest.mark.parametrize("model,horizon", [("barge", 10.0), ("crane", 2.0), ("crane", 10.0)])
+def test_dirac_start_nonlinear_is_the_limit_of_a_tiny_covariance(model, horizon):
+    # the wave-forced nonlinear models from rest: the Dirac start and N(0, 1e-12 I) must give
+    # the same mixture moments to first order in the 1e-12: whitened by the final P (whose
+    # smallest variance, alpha's, is ~1e-6 rad^2 at 2 s), that is ~1e-6 (measured: barge
+    # 8e-10, crane 2.0e-6 at 2 s, 7e-8 at 10 s); the bound 1e-5 fails for the factorization
+    # of the indefinite RK4 stages before the fix (6.3e-5 at 2 s, growing as 1e-12^-1/2)
+    if model == "barge":
+        params, n = BargeParams(), 2
+    else:
+        params, n = CraneParams(), 4
+    forcing = WaveForcing(sigma=0.01)
+    runs = [propagate(params, forcing, GaussianMixture.single(np.zeros(n), p0), 0.0, horizon,
+                      LSLOptions(), record_every=10**6)
+            for p0 in (np.zeros((n, n)), 1e-12 * np.eye(n))]
+    (m0, c0), (m1, c1) = [(r.means()[-1], r.covariances()[-1]) for r in runs]
+    assert np.all(np.isfinite(m0)) and np.all(np.isfinite(c0))
+    assert runs[0].stats["splits"] == runs[1].stats["splits"]
+    if horizon >= 10.0:
+        assert runs[0].stats["splits"] > 0
+    sd = np.sqrt(np.diag(c1))
+    assert np.abs((m0 - m1) / sd).max() < 1e-5
+    assert np.abs((c0 - c1) / np.outer(sd, sd)).max() < 1e-5
+
+
+def test_dirac_start_duffing_switches_to_the_same_stationary_mixture():
+    # with the stationary switch on, the tracker starts from P = 0 (its Cholesky-based
+    # relaxation test returns inf there) and switches at the same time as from 1e-12 I
+    forcing = WaveForcing(wave_amplitude=0.0, wave_period=math.pi)
+    runs = [propagate(DUFFING, forcing, GaussianMixture.single(np.zeros(2), p0), 0.0, 22.0,
+                      LSLOptions(dt=0.1, max_components=16), eps=DUFFING_EPS,
+                      record_every=10**6) for p0 in (np.zeros((2, 2)), 1e-12 * np.eye(2))]
+    assert runs[0].stats["stationary_accepted"]
+    assert runs[0].stats["stationary_time"] == runs[1].stats["stationary_time"]
+    np.testing.assert_allclose(runs[0].covariances()[-1], runs[1].covariances()[-1], rtol=1e-8,
+                               atol=1e-12)
+    var_x, _ = _duffing_exact()
+    assert runs[0].covariances()[-1][0, 0] == pytest.approx(var_x, rel=0.01)
+
+
+@pytest.mark.parametrize("model", ["barge", "crane"])
+def test_lsl_risk_from_a_dirac_matches_the_propagation(model):
+    # lsl_risk's default cov0 = 0 is the Dirac start; its kernel and the numpy propagation
+    # agree from it (zero mean coordinates, singular cubature factor).  The crane's first
+    # RK4 step from P = 0 is indefinite at rounding level (eigenvalue -1e-13 against 7e-5):
+    # the numpy propagation repairs it (stats["repairs"] == 1), the kernel does not, which
+    # moves the tails by up to 7.4e-6 relative (measured); hence rtol 5e-5 there
+    if model == "barge":
+        params, z0, kind, thr = BargeParams(), np.zeros(2), "closed_form", {0: 0.05, 1: 0.05}
+        rtol = 1e-9
+    else:
+        params, z0, kind, thr = CraneParams(), np.zeros(4), "unscented", {1: 0.01, 0: 0.05}
+        rtol = 5e-5
+    forcing = WaveForcing(sigma=0.01)
+    path = lsl_risk(params, forcing, z0, 0.0, 8.0, thr, expectation=kind, reduce="path")
+    assert np.all(np.isfinite(path)) and np.all(path[0] == 0.0) and path[-1].min() > 0.0
+    res = propagate(params, forcing, _dirac(z0), 0.0, 8.0,
+                    dataclasses.replace(NO_SPLIT, expectation=kind))
+    for col, (d, lim) in enumerate(thr.items()):
+        np.testing.assert_allclose(path[:, col], res.tail_mass(d, lim), rtol=rtol, atol=1e-14)
