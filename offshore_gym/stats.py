@@ -18,6 +18,7 @@ the given confidence level); its fields are floats, or arrays for vectorised inp
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -341,6 +342,15 @@ def _wilson_bounds(
     return lower, upper
 
 
+@functools.lru_cache(maxsize=65536)
+def _proportion_ci_cached(k: int, n: int, confidence: float,
+                          method: str) -> tuple[float, float]:
+    """One SciPy interval, memoized: a report asks for the same (k, n) many times and
+    each ``binomtest(...).proportion_ci`` call costs ~1.7 ms (measured on these machines)."""
+    ci = _st.binomtest(k, n).proportion_ci(confidence_level=confidence, method=method)
+    return float(ci.low), float(ci.high)
+
+
 def _scipy_proportion_ci(k: np.ndarray, n: np.ndarray, confidence: float,
                          method: str) -> tuple[np.ndarray, np.ndarray]:
     """SciPy's ``binomtest(k, n).proportion_ci(confidence, method)`` over broadcast arrays
@@ -351,9 +361,7 @@ def _scipy_proportion_ci(k: np.ndarray, n: np.ndarray, confidence: float,
     lo = np.empty(len(pairs))
     hi = np.empty(len(pairs))
     for i, (ki, ni) in enumerate(pairs):
-        ci = _st.binomtest(int(ki), int(ni)).proportion_ci(confidence_level=confidence,
-                                                           method=method)
-        lo[i], hi[i] = ci.low, ci.high
+        lo[i], hi[i] = _proportion_ci_cached(int(ki), int(ni), float(confidence), method)
     inverse = np.asarray(inverse).ravel()
     lower = np.clip(lo[inverse].reshape(k.shape), 0.0, 1.0)
     upper = np.clip(hi[inverse].reshape(k.shape), 0.0, 1.0)
