@@ -42,8 +42,12 @@ constants, so their branches are resolved at compile time, and twice: ``njit(cac
 path-steps per call.  Inside, the paths are cut into blocks of :data:`BLOCK`; per block
 and step the kernel first fills a buffer with the normals (the same
 ``normal_draw(stream, k)`` values as before), then runs the scheme over the block in a
-loop without branches, which the compiler turns into packed (SIMD) arithmetic for the
-barge.  Every operation of a path is the same as in the straightforward form (kept in
+loop without branches, which the compiler turns into packed (SIMD) arithmetic.  The
+crane's blocks are :data:`CBLOCK` paths, and each of its stages is two loops: the sines
+and cosines of alpha (one ``sincos`` call of the math library per path, the same values),
+then the rest of the rates; its kernels are built with ``error_model="numpy"`` so that
+no division-by-zero test keeps the per-path divisions out of SIMD (the divisors are
+positive).  Every operation of a path is the same as in the straightforward form (kept in
 ``tests/core/_reference_kernels.py``; the tests require bitwise-equal arrays), so results
 are bitwise identical for every noise except ``"jonswap"``, serial or parallel, on any
 number of threads.
@@ -67,7 +71,7 @@ import numpy as np
 from numba import get_parallel_chunksize, njit, prange, set_parallel_chunksize
 
 from . import models, rng
-from .models import barge_accel, crane_accel
+from .models import P_BA, P_G, P_L, P_M, P_ML, barge_accel, surge_force
 from .parallel import serial_work, source_key
 from .rng import normal_draw
 
@@ -154,17 +158,6 @@ def _barge_f(x, v, w1, w2, fw, s, uT, p, w, noise):
     else:
         dw1, dw2, fr = 0.0, 0.0, s
     return v, barge_accel(x, v, fw + fr + uT, p), dw1, dw2
-
-
-@njit(cache=True, inline="always")
-def _crane_f(x, a, v, o, w1, w2, fw, s, uT, uL, p, w, noise):
-    if noise == NOISE_FILTERED:
-        dw1, dw2 = _filter_rates(w1, w2, s, w)
-        fr = w[W_FK] * w2
-    else:
-        dw1, dw2, fr = 0.0, 0.0, s
-    xdd, add = crane_accel(x, a, v, o, fw + fr + uT, uL, p)
-    return v, o, xdd, add, dw1, dw2
 
 
 @njit(cache=True)
@@ -379,8 +372,63 @@ def _make_barge(scheme: int, kind: int, parallel: bool):
     return njit(cache=True, parallel=parallel)(advance)
 
 
+@njit(cache=True, inline="always")
+def _crane_accel_sc(x, s, c, v, om, force, tag, p):
+    """:func:`offshore_gym.models.crane_accel` with sin(alpha), cos(alpha) given: the same
+    operations in the same order (the reference-kernel tests check the bits), so that the
+    sines and cosines can be taken in a loop of their own and the rest packs into SIMD."""
+    ml, l = p[P_ML], p[P_L]
+    r1 = l * ml * om * om * s + surge_force(x, v, p) + force
+    r2 = -p[P_G] * l * ml * s - p[P_BA] * om + tag * l * c
+    delta = p[P_M] + ml * s * s
+    xdd = (l * r1 - c * r2) / (l * delta)
+    add = ((p[P_M] + ml) * r2 - l * ml * c * r1) / (l * l * ml * delta)
+    return xdd, add
+
+
+#: Paths per block of the crane kernel: its ~30 rows of stage inputs and rates of CBLOCK
+#: paths (15 kB) stay in the L1 cache.
+CBLOCK = 64
+
+
+@njit(cache=True, inline="always")
+def _crane_stage(nb, y, sc, ue, frow, fconst, pt, wt, kind, jons, k):
+    """Rates k[0..5] of the block's paths at the stage state y[0..5] = (x, alpha, x',
+    alpha', w1, w2) under the wave force frow[b] (JONSWAP) or fconst, controls and noise
+    ue[0..2] = (u_T, u_L, noise force): first sin/cos(alpha) of every path (one call to the
+    math library's sincos), then the rest in a loop without calls, which packs into SIMD.
+    Every group of rows is one 2D array of BLOCK columns (a constant), so the compiler
+    sees rows at constant distances and checks few pointers for overlap."""
+    for b in range(nb):
+        sc[0, b] = np.sin(y[1, b])
+        sc[1, b] = np.cos(y[1, b])
+    for b in range(nb):
+        fw = frow[b] if jons else fconst
+        s = ue[2, b]
+        if kind == NOISE_FILTERED:
+            k[4, b], k[5, b] = _filter_rates(y[4, b], y[5, b], s, wt)
+            fr = wt[W_FK] * y[5, b]
+        else:
+            fr = s
+        xdd, add = _crane_accel_sc(y[0, b], sc[0, b], sc[1, b], y[2, b], y[3, b],
+                                   fw + fr + ue[0, b], ue[1, b], pt)
+        k[0, b], k[1, b], k[2, b], k[3, b] = y[2, b], y[3, b], xdd, add
+
+
+@njit(cache=True, inline="always")
+def _crane_input(nb, z, c, k, nr, y):
+    # stage input y = z + c k over the first nr rows (4, or 6 with the filter)
+    for j in range(nr):
+        for b in range(nb):
+            y[j, b] = z[j, b] + c * k[j, b]
+
+
 def _make_crane(scheme: int, kind: int, parallel: bool):
-    """The crane kernel for one scheme and noise kind (closure constants)."""
+    """The crane kernel for one scheme and noise kind (closure constants).
+
+    Per block and step every stage runs in two loops over the block's paths (see
+    :func:`_crane_stage`): the sines and cosines, then the branch-free rest.
+    """
     SCHEME, KIND, PARALLEL, KEY = scheme, kind, parallel, _SOURCE_KEY
 
     def advance(z, t_start, k0, n_steps, dt, p, w, streams, u, jfreq, jamp, phases, maxabs,
@@ -388,6 +436,7 @@ def _make_crane(scheme: int, kind: int, parallel: bool):
         _cache_tag = (KEY, PARALLEL)  # noqa: F841  (closure cells: part of numba's cache key)
         filt = KIND == NOISE_FILTERED
         jons = KIND == NOISE_JONSWAP
+        nr = 6 if filt else 4
         pt, wt = _p_tuple(p), _w_tuple(w)
         eps = w[W_EPS]
         stoch = eps > 0.0
@@ -398,77 +447,71 @@ def _make_crane(scheme: int, kind: int, parallel: bool):
         cs, sn = _jonswap_basis(t_start, k0, dt, 2 * n_steps + 1 if jons else 0, jfreq)
         h, hh, c6 = dt, 0.5 * dt, dt / 6.0
         n_paths = z.shape[0]
-        n_blocks = (n_paths + BLOCK - 1) // BLOCK
+        n_blocks = (n_paths + CBLOCK - 1) // CBLOCK
         n_bad = 0
         for blk in prange(n_blocks):
-            lo = blk * BLOCK
-            nb = min(BLOCK, n_paths - lo)
-            # rows: x, alpha, x', alpha', w1, w2, four running maxima, u_T, u_L, noise force
-            st = np.zeros((13, nb))
+            lo = blk * CBLOCK
+            nb = min(CBLOCK, n_paths - lo)
+            # rows: the state (x, alpha, x', alpha', w1, w2); the running maxima; u_T, u_L
+            # and the noise force; sin and cos; a stage input; the rates of the stages
+            st, mx = np.zeros((6, CBLOCK)), np.zeros((4, CBLOCK))
+            ue, sc, y = np.zeros((3, CBLOCK)), np.empty((2, CBLOCK)), np.zeros((6, CBLOCK))
+            r, q = np.zeros((6, CBLOCK)), np.zeros((6, CBLOCK))
+            t3 = np.zeros((6, CBLOCK if SCHEME == RK4 else 0))
             fw = np.empty((2 * JCHUNK + 1 if jons else 0, nb))
             for b in range(nb):
                 i = lo + b
                 for j in range(4):
                     st[j, b] = z[i, j]
                     if track:
-                        st[6 + j, b] = maxabs[i, j]
+                        mx[j, b] = maxabs[i, j]
                 if filt:
                     st[4, b], st[5, b] = z[i, 4], z[i, 5]
                 iu = np.int64(i) * u_stride
-                st[10, b], st[11, b] = u[iu, 0], u[iu, 1]
-            ca, cb = _jonswap_coeffs(phases, jamp, lo, nb if jons else 0)
+                ue[0, b], ue[1, b] = u[iu, 0], u[iu, 1]
+            cfa, cfb = _jonswap_coeffs(phases, jamp, lo, nb if jons else 0)
+            noise = ue[2]
             for n in range(n_steps):
                 if stoch:
                     for b in range(nb):
-                        st[12, b] = scale * normal_draw(streams[lo + b], k0 + n)
+                        noise[b] = scale * normal_draw(streams[lo + b], k0 + n)
                 jj = 2 * (n % JCHUNK)  # this step's half steps in the chunk of forces
                 if jons and jj == 0:
                     n_half = 2 * min(JCHUNK, n_steps - n) + 1
-                    _wave_forces(table, 2 * n, n_half, 1 if SCHEME == RK4 else 2, cs, sn, ca,
-                                 cb, fw)
-                for b in range(nb):
-                    x, a, v, o, w1, w2 = st[0, b], st[1, b], st[2, b], st[3, b], st[4, b], st[5, b]
-                    uT, uL, s = st[10, b], st[11, b], st[12, b]
-                    if jons:
-                        f0, f1, f2 = fw[jj, b], fw[jj + 1, b], fw[jj + 2, b]
-                    else:
-                        f0, f1, f2 = table[2 * n], table[2 * n + 1], table[2 * n + 2]
-                    r = _crane_f(x, a, v, o, w1, w2, f0, s, uT, uL, pt, wt, KIND)
-                    if SCHEME == EM:
-                        x, a, v, o = x + h * r[0], a + h * r[1], v + h * r[2], o + h * r[3]
-                        w1, w2 = w1 + h * r[4], w2 + h * r[5]
-                    elif SCHEME == HEUN:
-                        q = _crane_f(x + h * r[0], a + h * r[1], v + h * r[2], o + h * r[3],
-                                     w1 + h * r[4], w2 + h * r[5], f2, s, uT, uL, pt, wt, KIND)
-                        x += hh * (r[0] + q[0])
-                        a += hh * (r[1] + q[1])
-                        v += hh * (r[2] + q[2])
-                        o += hh * (r[3] + q[3])
-                        w1 += hh * (r[4] + q[4])
-                        w2 += hh * (r[5] + q[5])
-                    else:
-                        q2 = _crane_f(x + hh * r[0], a + hh * r[1], v + hh * r[2],
-                                      o + hh * r[3], w1 + hh * r[4], w2 + hh * r[5], f1, s, uT,
-                                      uL, pt, wt, KIND)
-                        q3 = _crane_f(x + hh * q2[0], a + hh * q2[1], v + hh * q2[2],
-                                      o + hh * q2[3], w1 + hh * q2[4], w2 + hh * q2[5], f1, s,
-                                      uT, uL, pt, wt, KIND)
-                        q4 = _crane_f(x + h * q3[0], a + h * q3[1], v + h * q3[2],
-                                      o + h * q3[3], w1 + h * q3[4], w2 + h * q3[5], f2, s, uT,
-                                      uL, pt, wt, KIND)
-                        x += c6 * (r[0] + 2.0 * (q2[0] + q3[0]) + q4[0])
-                        a += c6 * (r[1] + 2.0 * (q2[1] + q3[1]) + q4[1])
-                        v += c6 * (r[2] + 2.0 * (q2[2] + q3[2]) + q4[2])
-                        o += c6 * (r[3] + 2.0 * (q2[3] + q3[3]) + q4[3])
-                        w1 += c6 * (r[4] + 2.0 * (q2[4] + q3[4]) + q4[4])
-                        w2 += c6 * (r[5] + 2.0 * (q2[5] + q3[5]) + q4[5])
-                    st[0, b], st[1, b], st[2, b], st[3, b] = x, a, v, o
-                    if filt:
-                        st[4, b], st[5, b] = w1, w2
-                    st[6, b] = max(st[6, b], abs(x))
-                    st[7, b] = max(st[7, b], abs(a))
-                    st[8, b] = max(st[8, b], abs(v))
-                    st[9, b] = max(st[9, b], abs(o))
+                    _wave_forces(table, 2 * n, n_half, 1 if SCHEME == RK4 else 2, cs, sn, cfa,
+                                 cfb, fw)
+                g0, g1, g2 = table[2 * n], table[2 * n + 1], table[2 * n + 2]
+                fj = jj if jons else 0
+                f0 = fw[fj] if jons else noise
+                f1 = fw[fj + 1] if jons else noise
+                f2 = fw[fj + 2] if jons else noise
+                _crane_stage(nb, st, sc, ue, f0, g0, pt, wt, KIND, jons, r)
+                if SCHEME == EM:
+                    for j in range(nr):
+                        for b in range(nb):
+                            st[j, b] = st[j, b] + h * r[j, b]
+                elif SCHEME == HEUN:
+                    _crane_input(nb, st, h, r, nr, y)
+                    _crane_stage(nb, y, sc, ue, f2, g2, pt, wt, KIND, jons, q)
+                    for j in range(nr):
+                        for b in range(nb):
+                            st[j, b] += hh * (r[j, b] + q[j, b])
+                else:
+                    _crane_input(nb, st, hh, r, nr, y)
+                    _crane_stage(nb, y, sc, ue, f1, g1, pt, wt, KIND, jons, q)
+                    _crane_input(nb, st, hh, q, nr, y)
+                    _crane_stage(nb, y, sc, ue, f1, g1, pt, wt, KIND, jons, t3)
+                    _crane_input(nb, st, h, t3, nr, y)
+                    for j in range(nr):  # k2 + k3 into the k2 rows, k4 into the k3 rows
+                        for b in range(nb):
+                            q[j, b] = q[j, b] + t3[j, b]
+                    _crane_stage(nb, y, sc, ue, f2, g2, pt, wt, KIND, jons, t3)
+                    for j in range(nr):
+                        for b in range(nb):
+                            st[j, b] += c6 * (r[j, b] + 2.0 * q[j, b] + t3[j, b])
+                for j in range(4):
+                    for b in range(nb):
+                        mx[j, b] = max(mx[j, b], abs(st[j, b]))
             for b in range(nb):
                 i = lo + b
                 finite = True
@@ -476,7 +519,7 @@ def _make_crane(scheme: int, kind: int, parallel: bool):
                     z[i, j] = st[j, b]
                     finite = finite and np.isfinite(st[j, b])
                     if track:
-                        maxabs[i, j] = st[6 + j, b]
+                        maxabs[i, j] = mx[j, b]
                 if filt:
                     z[i, 4], z[i, 5] = st[4, b], st[5, b]
                 bad[i] = 0 if finite else 1
@@ -484,7 +527,11 @@ def _make_crane(scheme: int, kind: int, parallel: bool):
         return n_bad
 
     advance.__qualname__ = advance.__name__ = "advance_crane_kernel"
-    return njit(cache=True, parallel=parallel)(advance)
+    # error_model="numpy": a float division by zero gives inf/nan instead of raising, so no
+    # zero test sits in the path loops (it kept the crane's divisions by l Delta, which
+    # vary per path, out of SIMD).  Delta = m_p + a_x + m_l sin^2 alpha > 0 and l > 0 are
+    # validated, so no result changes: IEEE division is the same either way.
+    return njit(cache=True, parallel=parallel, error_model="numpy")(advance)
 
 
 _KINDS = {NOISE_NONE: NOISE_WHITE, NOISE_WHITE: NOISE_WHITE, NOISE_FILTERED: NOISE_FILTERED,
