@@ -169,7 +169,8 @@ def _rare_chunk(spec: CampaignSpec, task: Task, controller: Any,
         res = rare_exceedance(spec.env_id, controller, threshold, method=spec.method,
                               seed=task.seed, window_start=start, n=task.n_episodes,
                               p0=rare["p0"], k=rare["k"], max_levels=rare["max_levels"],
-                              env_kwargs=env_kwargs, score=quantity)
+                              env_kwargs=env_kwargs, score=quantity,
+                              split_start=bool(rare.get("split_start", False)))
     except ThresholdUnreachableError as exc:
         from agents.rare_eval import _stalled_level
 

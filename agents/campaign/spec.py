@@ -27,7 +27,9 @@ With ``method: subset`` or ``ams`` a cell's probability is a rare-event estimate
 (:func:`agents.rare_eval.rare_exceedance`, the env's start and sea, the controller in the
 loop): one chunk per (cell, controller) with its own seed, ``episodes`` is the sample
 size (samples per level, or AMS particles in all) and ``chunk_size`` is ignored; an
-optional ``rare: {p0: 0.1, max_levels: 7, k: null}`` sets the rest.  The event must be
+optional ``rare: {p0: 0.1, max_levels: 7, k: null, split_start: null}`` sets the rest
+(``split_start``, default on for subset simulation of alpha from t = 0: the start's exact
+share 2 Phi(-c / init_std) plus the simulated rest, ``agents.rare_eval``).  The event must be
 a threshold on alpha or x; the report has no paired difference map for them.
 
 Axes (:data:`AXES`): ``hs`` and ``tp`` (the JONSWAP sea; either one makes the noise
@@ -70,7 +72,7 @@ AXES: dict[str, str] = {"hs": "forcing", "tp": "forcing", "sigma": "forcing",
 #: per (cell, controller).
 METHODS: tuple[str, ...] = ("mc", "subset", "ams")
 #: The ``rare:`` section of a rare-event campaign and its defaults (agents.rare_eval).
-RARE_DEFAULTS: dict[str, Any] = {"p0": 0.1, "max_levels": 7, "k": None}
+RARE_DEFAULTS: dict[str, Any] = {"p0": 0.1, "max_levels": 7, "k": None, "split_start": None}
 #: The quantities an event can threshold: max |alpha| (rad), max |X - X_eq| (m), or the
 #: jump to a dangerous attractor (no threshold; agents.evaluate's definition).
 QUANTITIES: tuple[str, ...] = ("alpha", "x", "jump")
@@ -381,7 +383,9 @@ def campaign_from_dict(data: Mapping[str, Any], source: str | os.PathLike = "") 
     if transient >= horizon:
         raise ValueError(f"transient_steps={transient} must be below horizon_steps={horizon}")
     method = check_choice("method", data.get("method", "mc"), METHODS)
-    rare = _rare(data.get("rare"), method, quantity, episodes)
+    transient0 = check_int("transient_steps", data.get(
+        "transient_steps", defaults.get("transient_steps", 0)), 0)
+    rare = _rare(data.get("rare"), method, quantity, episodes, transient0)
     spec = CampaignSpec(
         name=str(data.get("name", Path(source).stem if source else "campaign")),
         task=defaults["task"], env_id=str(data.get("env_id", "OffshoreCrane-v0")),
@@ -401,7 +405,7 @@ def campaign_from_dict(data: Mapping[str, Any], source: str | os.PathLike = "") 
     return spec
 
 
-def _rare(raw: object, method: str, quantity: str, episodes: int
+def _rare(raw: object, method: str, quantity: str, episodes: int, transient: int
           ) -> tuple[tuple[str, Any], ...]:
     """The validated ``rare:`` section (empty for Monte Carlo)."""
     if method == "mc":
@@ -434,6 +438,16 @@ def _rare(raw: object, method: str, quantity: str, episodes: int
                              f"p0={out['p0']}")
         if out["k"] is not None:
             raise ValueError(f"rare.k={out['k']!r} is an AMS setting; method is {method!r}")
+    can_split = method == "subset" and quantity == "alpha" and transient == 0
+    if out["split_start"] is None:
+        out["split_start"] = can_split
+    elif not isinstance(out["split_start"], bool):
+        raise TypeError(f"rare.split_start must be true, false or null, got "
+                        f"{out['split_start']!r}")
+    elif out["split_start"] and not can_split:
+        raise ValueError("rare.split_start=true needs method subset, event alpha and "
+                         f"transient_steps 0, got method={method!r}, quantity={quantity!r}, "
+                         f"transient_steps={transient}")
     return tuple(sorted(out.items()))
 
 

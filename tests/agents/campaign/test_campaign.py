@@ -245,7 +245,7 @@ def test_rare_campaign_is_one_chunk_per_cell_and_controller(tmp_path):
     arrays = ChunkStore(spec).read(t)
     kwargs = spec.env_kwargs(spec.cells()[t.cell])
     res = rare_exceedance(spec.env_id, _controller(t.controller, spec.env_id, kwargs), 0.03,
-                          seed=t.seed, n=100, max_levels=4,
+                          seed=t.seed, n=100, max_levels=4, split_start=True,
                           env_kwargs={**kwargs, "max_episode_steps": 80})
     assert arrays["probability"][0] == res.estimate.estimate
     assert RARE_STATUS[int(arrays["status"][0])] == "estimate"
@@ -259,7 +259,8 @@ def test_rare_campaign_is_one_chunk_per_cell_and_controller(tmp_path):
     assert all(0.0 < r["low"] <= r["estimate"] <= r["high"] for r in rep.cells)
     assert "subset simulation (100 samples per level" in rep.markdown()
     # the fingerprint holds the rare settings; a Monte Carlo campaign's has none
-    assert spec.content()["rare"] == {"k": None, "max_levels": 4, "p0": 0.1}
+    assert spec.content()["rare"] == {"k": None, "max_levels": 4, "p0": 0.1,
+                                      "split_start": True}
     assert "rare" not in small(tmp_path).content()
 
 
@@ -272,6 +273,7 @@ def test_rare_campaign_is_one_chunk_per_cell_and_controller(tmp_path):
     ({"method": "ams", "rare": {"k": 100}}, "k must be smaller than n_particles=100"),
     ({"method": "ams", "rare": {"max_levels": 0}}, "rare.max_levels"),
     ({"method": "mc"}, "rare: is only read with method subset or ams"),
+    ({"method": "ams", "rare": {"split_start": True}}, "rare.split_start=true needs"),
 ])
 def test_rare_campaign_bad_input_names_the_field(tmp_path, changes, match):
     with pytest.raises(ValueError, match=match):
