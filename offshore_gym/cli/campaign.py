@@ -106,9 +106,15 @@ def format_text(result: dict) -> str:
     for c in result["cells"]:
         vals = ", ".join(f"{k}={v}" for k, v in c["values"].items())
         if c["n"]:
-            lines.append(f"  {vals} {c['controller']}: P = {c['estimate']:.4f} "
-                         f"[{c['low']:.4f}, {c['high']:.4f}]"
+            lines.append(f"  {vals} {c['controller']}: P = {_p(c['estimate'])} "
+                         f"[{_p(c['low'])}, {_p(c['high'])}]"
                          + (" operable" if c["operable"] else ""))
     if result.get("files"):
         lines.append("files: " + ", ".join(result["files"].values()))
     return "\n".join(lines)
+
+
+def _p(value: float) -> str:
+    """A probability for the text table: four decimals, or three significant digits below
+    1e-3 (a rare-event campaign's estimates are 1e-6 and less)."""
+    return f"{value:.4f}" if value == 0.0 or value >= 1e-3 else f"{value:.3g}"
