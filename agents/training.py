@@ -38,8 +38,9 @@ from offshore_gym.parallel import set_torch_threads
 from offshore_gym.params import BargeParams
 from offshore_gym.validators import check_choice, check_int, check_real
 
-__all__ = ["PROJECT_ALGOS", "REGRESSION_SETTINGS", "ScaledInputPolicy", "StepTimer",
-           "TrainingConfig", "TrainingResult", "algo_hyperparams", "register_algorithms",
+__all__ = ["PROJECT_ALGOS", "REGRESSION_SETTINGS", "RESIDUAL_ALGOS", "ScaledInputPolicy",
+           "StepTimer", "TrainingConfig", "TrainingResult", "algo_hyperparams",
+           "register_algorithms",
            "regression_figures", "run_training", "ship", "train_algorithm", "zoo_policy"]
 
 
@@ -52,7 +53,7 @@ class TrainingConfig:
     algo : str
         ``ppo`` (default), any algorithm of rl_zoo3's ALGOS with a file
         ``agents/hyperparams/<algo>.yml`` (``sac``, ``td3``), or a project learner of
-        :data:`PROJECT_ALGOS` (``ppo_lagrangian``).
+        :data:`PROJECT_ALGOS` (``ppo_lagrangian``, ``residual_ppo_lagrangian``).
     env_id : str
         A registered offshore env id with an entry in ``agents/hyperparams/<algo>.yml``.
     out : path
@@ -216,7 +217,14 @@ ZOO_META_KEYS = frozenset({"n_envs", "n_timesteps", "policy", "policy_kwargs", "
                            "normalize", "frame_stack", "vec_env_wrapper", "callback",
                            "noise_type", "noise_std", "monitor_kwargs", "env_kwargs"})
 #: The project's learners, added to rl_zoo3's ALGOS by :func:`register_algorithms`.
-PROJECT_ALGOS = {"ppo_lagrangian": "agents.learners.lagrangian:PPOLagrangian"}
+PROJECT_ALGOS = {"ppo_lagrangian": "agents.learners.lagrangian:PPOLagrangian",
+                 "residual_ppo_lagrangian": "agents.learners.lagrangian:PPOLagrangian"}
+#: Learners acting through :class:`agents.learners.residual.ResidualVecEnv` on the task's
+#: tuned controller: their YAML keys ``residual_scale`` (s of the correction, > 0) and
+#: ``residual_base`` (``"lqr_ff"`` or ``"lqr"``) become the zoo's ``vec_env_wrapper``
+#: :func:`agents.learners.residual.residual_wrapper` (training and evaluation env alike).
+RESIDUAL_ALGOS = frozenset({"residual_ppo_lagrangian"})
+RESIDUAL_KEYS = ("residual_scale", "residual_base")
 
 
 def register_algorithms() -> dict[str, type]:
@@ -290,6 +298,8 @@ def algo_hyperparams(algo: str, env_id: str, overrides: Mapping[str, Any] | None
         raise ValueError(f"no hyperparameters for env_id {env_id!r} in {file} "
                          f"(has {sorted(table)})")
     allowed = _algorithm_keywords(algos[algo]) | ZOO_META_KEYS
+    if algo in RESIDUAL_ALGOS:
+        allowed |= set(RESIDUAL_KEYS)
     hp = dict(table[env_id])
     unknown = set(overrides or {}) - allowed
     if unknown:
@@ -303,6 +313,15 @@ def algo_hyperparams(algo: str, env_id: str, overrides: Mapping[str, Any] | None
     for key in ("n_envs", "n_timesteps", "batch_size", "buffer_size", "learning_starts"):
         if key in hp:
             hp[key] = check_int(key, hp[key], 1 if key != "learning_starts" else 0)
+    if "residual_scale" in hp:
+        hp["residual_scale"] = check_real("residual_scale", hp["residual_scale"], 0.0,
+                                          low_open=True)
+    if "residual_base" in hp:
+        check_choice("residual_base", hp["residual_base"], ("lqr", "lqr_ff"))
+    if "budget" in hp:  # before any folder is written (the learner checks it again)
+        from agents.learners.lagrangian import check_budget
+
+        check_budget(hp["budget"])
     return hp
 
 
@@ -342,6 +361,11 @@ def _experiment_class() -> type:
           (``set_parameters``, torch tensors), never unpickling the checkpoint;
         * the folders: ``save_path`` is ``out`` itself, the zoo's config/args/command in
           ``out/<env_id>/`` (its ``params_path`` layout).
+
+        A residual learner (:data:`RESIDUAL_ALGOS`) has its ``residual_scale`` /
+        ``residual_base`` turned into the zoo's ``vec_env_wrapper``
+        (:func:`agents.learners.residual.residual_wrapper`, innermost), so the training and
+        the evaluation env both act as clip(u_base + s r); ``self.residual`` records it.
         """
 
         def __init__(self, *args: Any, out: Path, risk_shaping: dict[str, Any] | None,
@@ -352,6 +376,7 @@ def _experiment_class() -> type:
             self.risk_shaping = risk_shaping
             self.resumed_steps = resumed_steps
             self.gamma = 0.99
+            self.residual: dict[str, Any] | None = None
 
         def _preprocess_hyperparams(self, hyperparams: dict[str, Any]) -> Any:
             hyperparams = dict(hyperparams)
@@ -368,6 +393,18 @@ def _experiment_class() -> type:
                 policy_kwargs.setdefault("features_extractor_class", ScaledObservation)
                 policy_kwargs.setdefault("features_extractor_kwargs", {"scale": scale})
             hyperparams["policy_kwargs"] = policy_kwargs
+            if self.algo in RESIDUAL_ALGOS:
+                from agents.learners.residual import base_controller
+
+                scale = float(hyperparams.pop("residual_scale", 1.0))
+                kind = hyperparams.pop("residual_base", "lqr_ff")
+                _, info = base_controller(self.env_name.gym_id, kind)
+                self.residual = {"scale": scale, "base": info}
+                extra = hyperparams.get("vec_env_wrapper") or []
+                extra = extra if isinstance(extra, list) else [extra]
+                hyperparams["vec_env_wrapper"] = [
+                    {"agents.learners.residual.residual_wrapper":
+                     {"task": self.env_name.gym_id, "scale": scale, "base": kind}}, *extra]
             return super()._preprocess_hyperparams(hyperparams)
 
         def create_envs(self, n_envs: int, eval_env: bool = False, no_log: bool = False) -> Any:
@@ -396,6 +433,8 @@ def _experiment_class() -> type:
                                      device=self.device, **hyperparams)
             model.set_parameters(self.trained_agent, exact_match=True, device=self.device)
             model.num_timesteps = self.resumed_steps
+            if hasattr(model, "lagrangian_trace"):  # the multiplier goes on from where it was
+                _restore_multiplier(model, Path(self.trained_agent))
             model.set_random_seed(self.seed + self.resumed_steps)
             return model
 
@@ -404,6 +443,19 @@ def _experiment_class() -> type:
 
 
 _EXPERIMENT: type | None = None
+
+
+def _restore_multiplier(model: Any, checkpoint: Path) -> None:
+    """A PPO-Lagrangian's ``lagrangian_trace`` and multiplier from a checkpoint's plain JSON
+    ``data`` (SB3 stores the list of floats there as JSON; nothing is unpickled)."""
+    import zipfile
+
+    with zipfile.ZipFile(checkpoint) as z:
+        trace = json.loads(z.read("data")).get("lagrangian_trace")
+    if isinstance(trace, list) and trace and all(isinstance(r, dict) for r in trace):
+        model.lagrangian_trace = [{k: float(v) for k, v in r.items()} for r in trace]
+        model.cost_env.lam = float(trace[-1]["lambda"])
+        model.cost_env.nu = float(trace[-1].get("nu", 0.0))
 
 
 def train_algorithm(
@@ -429,7 +481,7 @@ def train_algorithm(
     ----------
     algo : str
         A key of rl_zoo3's ALGOS (``ppo``, ``sac``, ``td3``, ...) or of
-        :data:`PROJECT_ALGOS` (``ppo_lagrangian``); its YAML is
+        :data:`PROJECT_ALGOS` (``ppo_lagrangian``, ``residual_ppo_lagrangian``); its YAML is
         ``agents/hyperparams/<algo>.yml`` unless ``hyperparams_path``.
     env_id : str
         A registered offshore env id with an entry in that file.
@@ -587,6 +639,7 @@ def _run_config(algo: str, env_id: str, seed: int, total: int, hp: dict[str, Any
         "eval_freq": exp.eval_freq * exp.n_envs, "n_eval_episodes": exp.n_eval_episodes,
         "checkpoint_freq": exp.save_freq * exp.n_envs if exp.save_freq > 0 else None,
         "resumed_from": None if resumed is None else str(resumed[0]),
+        "residual": exp.residual,
         "versions": {"offshore_gym": offshore_gym.__version__,
                      "stable_baselines3": stable_baselines3.__version__,
                      "rl_zoo3": __import__("rl_zoo3").__version__,

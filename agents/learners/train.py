@@ -2,12 +2,15 @@
 
 ``agents/hyperparams/<algo>.yml`` holds, per env id, the PPO keys of ``agents/ppo.yml`` plus
 the learner's own (PPO-Lagrangian: ``budget``, ``constraint``, ``lagrangian_lr``,
-``lagrangian_init``, ``cost_window``).  :func:`train_learner` builds the env exactly as
-:func:`agents.ppo.train` does (native vector env, VecMonitor, the observation scales as the
-policy's first layer), trains, and writes ``<out>/model.zip`` and ``<out>/model.json`` (the
-resolved configuration, seed, the exact call, the multiplier trace, wall and env seconds)
--- both written to temporary names and renamed at the end, so an interrupted or failed run
-leaves no half-written policy.
+``lagrangian_init``, ``cost_window``, ``cost_start``, ``cvar_level``; the residual:
+``residual_scale``, ``residual_base``).  :func:`train_learner` is a thin call into
+:func:`agents.training.train_algorithm` -- the same trainer as ``offshore-gym train --algo
+<algo>`` (rl_zoo3's experiment manager on the native vector env, the observation scales as
+the policy's first layer, evaluation, checkpoints, resume) -- plus ``<out>/model.json`` (the
+resolved configuration, seed, the exact call, the multiplier trace, wall and env seconds),
+which :func:`load_policy` reads beside the zip.  ``python -m agents.learners`` is its
+command line (the same runs as ``offshore-gym train --algo ALGO --env ENV_ID --seed S
+--out DIR --hyperparams JSON``).
 """
 
 from __future__ import annotations
@@ -70,8 +73,12 @@ def _learner_class(algo: str) -> type:
 def train_learner(algo: str, env_id: str, *, seed: int = 0, timesteps: int | None = None,
                   out_dir: str | os.PathLike = "runs/learner",
                   hyperparams_file: str | os.PathLike | None = None,
-                  overrides: dict[str, Any] | None = None, progress: bool = True) -> Any:
-    """Train ``algo`` on ``env_id`` and write ``model.zip`` + ``model.json`` to ``out_dir``.
+                  overrides: dict[str, Any] | None = None, progress: bool = True,
+                  eval_freq: int = 20_000, n_eval_episodes: int = 8,
+                  checkpoint_freq: int = 50_000) -> Any:
+    """Train ``algo`` on ``env_id`` through :func:`agents.training.train_algorithm` (rl_zoo3's
+    experiment manager, the one trainer of the project) and write ``model.json`` beside
+    the run's ``model.zip``.
 
     Parameters
     ----------
@@ -80,105 +87,88 @@ def train_learner(algo: str, env_id: str, *, seed: int = 0, timesteps: int | Non
     env_id : str
         A registered offshore id with an entry in the learner's YAML.
     seed : int
-        Seed of the learner, torch and the training envs (as :func:`agents.ppo.train`).
+        Seed of the learner, torch and the training envs.
     timesteps : int, optional
-        Default the YAML's ``n_timesteps``.
+        Default the YAML's ``n_timesteps``.  A folder holding checkpoints of the same
+        configuration is resumed to this total (the zoo's resume).
     overrides : dict, optional
         Entries replacing the YAML's (same keys).
+    eval_freq, n_eval_episodes, checkpoint_freq : int
+        As :func:`agents.training.train_algorithm`.
 
     Returns
     -------
     The trained model.
+
+    Files
+    -----
+    Those of :func:`~agents.training.train_algorithm` (model, checkpoints, evaluations,
+    learning curve, config and command) and ``model.json``: the resolved configuration,
+    seed, the exact call, the multiplier trace, wall and env seconds, written to a
+    temporary name and renamed only after a completed run.
     """
-    from agents.ppo import (
-        _META_KEYS,
-        _PPO_KEYS,
-        ScaledObservation,
-        _policy_kwargs,
-        _ppo_kwargs,
-        _task_of,
-        make_env,
-        observation_scale,
-    )
-    from offshore_gym.parallel import set_torch_threads
+    from agents.training import train_algorithm
 
     seed = check_int("seed", seed, 0)
-    hp = learner_hyperparams(algo, env_id, hyperparams_file)
-    hp.update(overrides or {})
-    own = {k: hp.pop(k) for k in ALGOS[algo][2] if k in hp}
-    res_opts = {k: hp.pop(k) for k in RESIDUAL_ALGOS.get(algo, ()) if k in hp}
-    unknown = set(hp) - set(_META_KEYS) - set(_PPO_KEYS)
-    if unknown:  # a key nobody reads would be silently ignored (cost_start was, once)
-        raise TypeError(f"unknown hyperparameters {sorted(unknown)} for {algo!r} on {env_id!r}")
-    total = check_int("timesteps", hp["n_timesteps"] if timesteps is None else timesteps, 1)
-    n_envs = int(hp["n_envs"])
+    learner_hyperparams(algo, env_id, hyperparams_file)  # the learner's own errors first
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    set_torch_threads(1)
-    env = make_env(env_id, n_envs, {}, None, float(hp.get("gamma", 0.99)))
-    env.seed(seed)
-    residual = None
-    if algo in RESIDUAL_ALGOS:
-        from agents.learners.residual import ResidualVecEnv, base_controller
-
-        base, base_info = base_controller(env_id, res_opts.get("residual_base", "lqr_ff"))
-        env = ResidualVecEnv(env, base, float(res_opts.get("residual_scale", 1.0)))
-        residual = {"scale": env.scale, "base": base_info}
-    policy_kwargs = _policy_kwargs(hp.get("policy_kwargs"))
-    policy_kwargs.setdefault("features_extractor_class", ScaledObservation)
-    policy_kwargs.setdefault("features_extractor_kwargs",
-                             {"scale": observation_scale(_task_of(env))})
-    cls = _learner_class(algo)
-    model = cls(hp.get("policy", "MlpPolicy"), env, seed=seed, device="cpu",
-                policy_kwargs=policy_kwargs, **own, **_ppo_kwargs(hp))
     t0 = time.perf_counter()
-    bar_cb = None
-    if progress:
-        from agents.ppo import _Progress
-
-        bar_cb = _Progress(total, 0)
-    try:
-        model.learn(total_timesteps=total, callback=bar_cb)
-    finally:
-        env.close()
+    model = train_algorithm(algo, env_id, timesteps, seed, out, hyperparams=overrides,
+                            hyperparams_path=hyperparams_file, eval_freq=eval_freq,
+                            n_eval_episodes=n_eval_episodes, checkpoint_freq=checkpoint_freq,
+                            progress=progress)
     wall = time.perf_counter() - t0
+    config = yaml.safe_load((out / "config.yml").read_text())
     env_s = model.cost_env.env_seconds if hasattr(model, "cost_env") else float("nan")
     record = {
         "algo": algo, "class": ALGOS[algo][0], "env_id": env_id, "seed": seed,
-        "timesteps": total, "hyperparams": {**hp, **own, **res_opts}, "residual": residual,
+        "timesteps": int(model.num_timesteps), "hyperparams": config["hyperparams"],
+        "residual": config.get("residual"),
+        "engine": config.get("engine"),
         "train_seconds": wall,
         "env_seconds": env_s, "env_share": env_s / wall if wall > 0 else float("nan"),
         "lagrangian_trace": getattr(model, "lagrangian_trace", None),
         "command": shlex.join([sys.executable, *sys.argv]),
         "call": (f"agents.learners.train_learner({algo!r}, {env_id!r}, seed={seed}, "
-                 f"timesteps={total}, out_dir={str(out)!r}, overrides={overrides!r})"),
+                 f"timesteps={config['timesteps']}, out_dir={str(out)!r}, "
+                 f"overrides={overrides!r})"),
     }
-    tmp_zip, tmp_json = out / "model.tmp.zip", out / "model.json.tmp"
-    model.save(tmp_zip)
+    tmp_json = out / "model.json.tmp"
     tmp_json.write_text(json.dumps(record, indent=1, default=float))
-    os.replace(tmp_zip, out / "model.zip")
     os.replace(tmp_json, out / "model.json")
     return model
 
 
 def load_policy(path: str | os.PathLike, env_id: str) -> Any:
-    """A shipped learner (``<name>.zip`` with ``<name>.json`` beside it) for ``env_id``.
+    """A learner's ``<name>.zip`` for ``env_id``, checked against its record: the
+    ``<name>.json`` beside it (shipped policies, :func:`train_learner` runs), else the run's
+    ``config.yml`` beside a ``model.zip`` (an ``offshore-gym train --algo <learner>`` run).
+
+    A residual learner comes back as :class:`~agents.learners.residual.ResidualPolicy`
+    whose network is loaded by :func:`agents.loading.load_policy` (weights only, nothing
+    unpickled; the JSON's ``sha256`` checked when it has one); a plain learner as its
+    class's ``load`` (the whole model: only for files one made oneself).
 
     Raises
     ------
     FileNotFoundError
         Naming the missing file.
     ValueError
-        If the JSON names another env id (both ids and the file named).
+        If the record names another env id (both ids and the file named).
     """
     zip_path = Path(path)
     if zip_path.suffix != ".zip":
         zip_path = zip_path.with_suffix(".zip")
     meta_path = zip_path.with_suffix(".json")
-    for f in (zip_path, meta_path):
-        if not f.is_file():
-            raise FileNotFoundError(f"policy file {f} does not exist")
-    meta = json.loads(meta_path.read_text())
+    run_config = zip_path.with_name("config.yml")
+    if not zip_path.is_file():
+        raise FileNotFoundError(f"policy file {zip_path} does not exist")
+    if meta_path.is_file():
+        meta = json.loads(meta_path.read_text())
+    elif zip_path.name == "model.zip" and run_config.is_file():
+        meta, meta_path = yaml.safe_load(run_config.read_text()), run_config
+    else:
+        raise FileNotFoundError(f"policy file {meta_path} does not exist")
     if meta.get("env_id") != env_id:
         raise ValueError(f"policy {zip_path} was trained for env id {meta.get('env_id')!r}, "
                          f"not {env_id!r}")
@@ -186,10 +176,10 @@ def load_policy(path: str | os.PathLike, env_id: str) -> Any:
     if algo not in ALGOS:
         raise ValueError(f"policy {zip_path}: unknown algo {algo!r} in {meta_path} "
                          f"(known: {sorted(ALGOS)})")
-    model = _learner_class(algo).load(zip_path, device="cpu")
     if algo not in RESIDUAL_ALGOS:
-        return model
+        return _learner_class(algo).load(zip_path, device="cpu")
     from agents.learners.residual import ResidualPolicy, base_controller
+    from agents.loading import load_policy as load_weights
 
     res = meta.get("residual") or {}
     base_info = res.get("base") or {}
@@ -198,7 +188,8 @@ def load_policy(path: str | os.PathLike, env_id: str) -> Any:
         if key in base_info and base_info[key] != now.get(key):
             raise ValueError(f"policy {zip_path} was trained on a base with {key}="
                              f"{base_info[key]!r}, the tuned one is now {now.get(key)!r}")
-    return ResidualPolicy(base, model, float(res.get("scale", 1.0)), name=zip_path.stem)
+    return ResidualPolicy(base, load_weights(zip_path), float(res.get("scale", 1.0)),
+                          name=zip_path.stem)
 
 
 def main(argv: list[str] | None = None) -> int:

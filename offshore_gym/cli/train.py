@@ -27,7 +27,7 @@ from offshore_gym.cli.app import (
     resolve_seed,
 )
 
-__all__ = ["LIBRARY", "add_parser", "env_physics", "format_text", "run"]
+__all__ = ["LIBRARY", "add_parser", "env_of", "env_physics", "format_text", "run"]
 
 #: The library function behind the command (resolved at run time).
 LIBRARY = "agents.training:run_training"
@@ -60,8 +60,14 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     )
     p.add_argument("--algo", default="ppo",
                    help="an algorithm of rl_zoo3 with a file agents/hyperparams/<algo>.yml "
-                        "(ppo, sac, td3) or a project learner (ppo_lagrangian); default ppo")
-    p.add_argument("--env", default="OffshoreCrane-v0", help="environment id")
+                        "(ppo, sac, td3) or a project learner (ppo_lagrangian; "
+                        "residual_ppo_lagrangian: a correction to the task's tuned LQR+ff); "
+                        "default ppo")
+    p.add_argument("--env", default=None,
+                   help="environment id (default OffshoreCrane-v0, or the id of --task)")
+    p.add_argument("--task", default=None, metavar="NAME",
+                   help="a benchmark-suite task (LimitedTagline, Irregular, ...): trains on "
+                        "its env id (instead of --env)")
     p.add_argument("--timesteps", type=positive_int, default=None,
                    help="total environment steps (default: n_timesteps of the file); with "
                         "--resume the total to reach, so a larger value extends the run")
@@ -84,6 +90,21 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
                         "results do not depend on it)")
     add_common_options(p, model=False)
     return p
+
+
+def env_of(args: argparse.Namespace) -> str:
+    """The env id of ``--env`` or ``--task`` (not both; default ``OffshoreCrane-v0``)."""
+    if args.task is None:
+        return args.env or "OffshoreCrane-v0"
+    if args.env is not None:
+        raise UsageError(f"give --env or --task, not both (--env {args.env!r}, "
+                         f"--task {args.task!r})")
+    from offshore_gym.envs.tasks import get_task
+
+    try:
+        return get_task(args.task).id
+    except ValueError as exc:
+        raise UsageError(f"--task: {exc}") from None
 
 
 def env_physics(args: argparse.Namespace) -> dict[str, Any]:
@@ -110,6 +131,7 @@ def run(args: argparse.Namespace) -> dict:
     """Parse the options, train, return where everything went."""
     if args.out is None:
         raise UsageError("--out DIR is required (the run's folder)")
+    args.env = env_of(args)
     try:
         hp = json.loads(args.hyperparams) if args.hyperparams else None
     except json.JSONDecodeError as exc:

@@ -177,3 +177,104 @@ def test_zoo_schedule_and_no_eval_of_policy_kwargs(tmp_path):
     with pytest.raises(TypeError, match="unknown hyperparameters.*n_stepz"):
         algo_hyperparams("sac", "OffshoreCrane-v0", {"n_stepz": 3})
     assert not target.exists()
+
+
+# --- the learners of issue 12 through `offshore-gym train` (one trainer) -------------------
+LEARNER_TASK = "OffshoreCraneLimitedTagline-v1"
+LEARNER_TINY = {"n_envs": 2, "n_steps": 64, "batch_size": 64, "n_epochs": 1, "cost_start": 0}
+LEARNER_EXTRA = {  # the residual starts at the baseline; cvar: CVaR_0.5 of max|alpha| <= 0.12
+    "residual_ppo_lagrangian": {"policy_kwargs": "dict(net_arch=[8], log_std_init=-3.0)"},
+    "ppo_lagrangian": {"policy_kwargs": "dict(net_arch=[8])", "constraint": "cvar",
+                       "budget": 0.12, "cvar_level": 0.5},
+}
+
+
+def _probe_obs():
+    return (np.random.default_rng(2).normal(size=(32, 6))
+            * [1, 0.3, 0.05, 0.03, 1, 1]).astype(np.float32)
+
+
+@pytest.mark.parametrize("algo", ["residual_ppo_lagrangian", "ppo_lagrangian"])
+def test_learners_train_through_the_offshore_gym_command(algo, tmp_path, capsys):
+    """`offshore-gym train --algo <learner> --task LimitedTagline` runs the zoo front (run
+    folder sealed by its manifest, curve, config) and is the same trainer as
+    `python -m agents.learners` / train_learner: one seed, identical weights."""
+    import json
+
+    import torch
+
+    from agents.learners import PPOLagrangian, ResidualPolicy, base_controller, load_policy
+    from agents.learners.train import train_learner
+    from agents.loading import load_policy as load_weights
+    from offshore_gym.cli import app
+
+    hp = {**LEARNER_TINY, **LEARNER_EXTRA[algo]}
+    run = tmp_path / "cli"
+    code = app.main(["train", "--algo", algo, "--task", "LimitedTagline", "--timesteps", "128",
+                     "--seed", "1", "--out", str(run), "--hyperparams", json.dumps(hp),
+                     "--eval-freq", "128", "--checkpoint-freq", "128", "--json"])
+    assert code == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["completed"] and result["env_id"] == LEARNER_TASK
+    assert result["timesteps"] == 128
+    assert json.loads((run / "manifest.json").read_text())["completed"] is True
+    config = yaml.safe_load((run / "config.yml").read_text())
+    assert config["algo"] == algo and config["hyperparams"]["budget"] == hp.get("budget", 0.1)
+    kinds = [r.split(",")[1] for r in (run / "learning_curve.csv").read_text().splitlines()[1:]]
+    assert "train" in kinds and "eval" in kinds
+
+    pol = load_policy(run / "model.zip", LEARNER_TASK)  # from the run's config.yml
+    obs = _probe_obs()
+    if algo == "residual_ppo_lagrangian":
+        assert config["residual"]["base"]["kind"] == "lqr_ff"
+        assert config["residual"]["scale"] == 1.0
+        assert isinstance(pol, ResidualPolicy)
+        base, _ = base_controller(LEARNER_TASK)
+        # the orthogonal init's action gain 0.01: one tiny update leaves a small correction
+        assert 0 < np.max(np.abs(pol(obs) - base(obs))) < 0.1
+    else:
+        assert isinstance(pol, PPOLagrangian) and pol.constraint == "cvar"
+        assert pol.cvar_level == 0.5 and config["residual"] is None
+
+    lib = train_learner(algo, LEARNER_TASK, seed=1, timesteps=128, out_dir=tmp_path / "lib",
+                        overrides=hp, progress=False, eval_freq=10_000)
+    a = load_weights(run / "model.zip").state_dict()
+    b = lib.policy.state_dict()
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    record = json.loads((tmp_path / "lib" / "model.json").read_text())
+    assert record["algo"] == algo and record["timesteps"] == 128
+    assert [r["lambda"] for r in record["lagrangian_trace"]] == \
+        [r["lambda"] for r in lib.lagrangian_trace]
+
+
+@pytest.mark.parametrize("algo", ["residual_ppo_lagrangian", "ppo_lagrangian"])
+def test_learner_resume_extends_the_run_and_keeps_the_multiplier(algo, tmp_path):
+    """A resumed learner goes on to the larger total from its last checkpoint, on the same
+    residual env, with the multiplier where the checkpoint left it:
+    lambda <- max(0, lambda + eta (J_c - d)) continues from the first run's last lambda."""
+    from agents.learners.residual import ResidualVecEnv
+    from agents.training import train_algorithm
+
+    hp = {**LEARNER_TINY, **LEARNER_EXTRA[algo], "lagrangian_lr": 10.0}
+    if algo == "residual_ppo_lagrangian":
+        hp["budget"] = 0.05
+    kw = {"hyperparams": hp, "env_kwargs": {"max_episode_steps": 32}, "eval_freq": 10_000,
+          "n_eval_episodes": 1, "checkpoint_freq": 10_000, "progress": False}
+    first = train_algorithm(algo, LEARNER_TASK, 256, 0, tmp_path, **kw)
+    trace1 = [dict(r) for r in first.lagrangian_trace]
+    second = train_algorithm(algo, LEARNER_TASK, 384, 0, tmp_path, **kw)
+    assert second.num_timesteps == 384
+    config = yaml.safe_load((tmp_path / "config.yml").read_text())
+    assert config["resumed_from"].endswith(f"{algo}_256_steps.zip")
+    trace2 = second.lagrangian_trace
+    assert len(trace1) == 2 and len(trace2) == 3
+    np.testing.assert_array_equal([r["lambda"] for r in trace2[:2]],
+                                  [r["lambda"] for r in trace1])
+    row = trace2[2]
+    assert not np.isnan(row["cost"])  # 32-step episodes end in every rollout
+    assert row["lambda"] == pytest.approx(
+        max(0.0, trace1[-1]["lambda"] + 10.0 * (row["cost"] - hp["budget"])))
+    venv = second.get_env()
+    while not isinstance(venv, ResidualVecEnv) and hasattr(venv, "venv"):
+        venv = venv.venv
+    assert isinstance(venv, ResidualVecEnv) == (algo == "residual_ppo_lagrangian")
