@@ -1,30 +1,44 @@
 """The online risk of the LSL: tail masses of one Gaussian propagated from a known state
-(one compiled kernel, :func:`analysis.lsl._kernels.propagate_single`)."""
+(one compiled kernel, :func:`analysis.lsl._kernels.propagate_single`), or of the Gaussian
+mixture of :func:`analysis.lsl.propagate.propagate` (``method="mixture"``)."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping
 
 import numpy as np
 
 from analysis.lsl._kernels import propagate_single
+from analysis.lsl.mixture import GaussianMixture
 from analysis.lsl.moments import cubature_rule
-from analysis.lsl.propagate import EXPECTATIONS, check_model, control_vector, n_rk4_steps
+from analysis.lsl.propagate import (
+    EXPECTATIONS,
+    LSLOptions,
+    check_model,
+    control_vector,
+    n_rk4_steps,
+    propagate,
+)
 from offshore_gym.forcing import WaveForcing
 from offshore_gym.models import pack_params
 from offshore_gym.params import BargeParams
 from offshore_gym.spec import spec_of
 from offshore_gym.validators import check_choice, check_real, check_vector, is_real
 
-__all__ = ["lsl_risk"]
+__all__ = ["METHODS", "lsl_risk"]
+
+METHODS = ("gaussian", "mixture")
 
 
 def lsl_risk(params: BargeParams, forcing: WaveForcing, z0: np.ndarray, t0: float, horizon: float,
              thresholds: Mapping[int, float | tuple[float, float]], *,
              cov0: np.ndarray | None = None, eps: float | None = None, u: np.ndarray | None = None,
-             dt: float | None = None, expectation: str = "auto", reduce: str = "max") -> np.ndarray:
-    """Probability mass beyond thresholds of a single Gaussian propagated from a state.
+             dt: float | None = None, expectation: str = "auto", reduce: str = "max",
+             method: str = "gaussian", options: LSLOptions | None = None) -> np.ndarray:
+    """Probability mass beyond thresholds of a single Gaussian (or a Gaussian mixture)
+    propagated from a state.
 
     A Gaussian N(z0, cov0) (default cov0 = 0: the state is known, the spread comes from the
     noise) is propagated by the moment equations of
@@ -53,7 +67,48 @@ def lsl_risk(params: BargeParams, forcing: WaveForcing, z0: np.ndarray, t0: floa
         whole path (n_steps + 1, m).  These are instantaneous exceedance probabilities;
         the peak over the horizon is a lower bound of the probability of any exceedance
         within it.
+    method : {"gaussian", "mixture"}
+        "gaussian" (the default, fast: one compiled kernel) propagates the single Gaussian
+        described above.  "mixture" propagates ``GaussianMixture.single(z0, cov0)`` with
+        :func:`~analysis.lsl.propagate.propagate` (splitting, merging and, for an
+        autonomous nonlinear problem, the switch to the stationary mixture,
+        :attr:`~analysis.lsl.propagate.LSLOptions.stationary`) and returns the same
+        quantities of the mixture: at every step P(|z_d - c_d| > x_d) = sum_i w_i of the
+        component's two exact normal tails (:meth:`GaussianMixture.tail_mass`), reduced by
+        ``reduce`` as above (the same instantaneous marginals, not a crossing probability).
+        Before the stationary switch the mixture is a transient of the local statistical
+        linearization, close to the single Gaussian's, so ``reduce="max"`` over a horizon
+        that starts far from stationarity takes its value there (measured on the Duffing
+        case from rest over 40 s: "max" x4.55 of the stationary 1e-3, "final" x1.00); the
+        stationary tail is the ``reduce="final"`` (or late ``"path"``) value.
+        Slower (measured on the hardening Duffing oscillator under white noise from rest,
+        40 s in 400 steps of 0.1 s, 2 shared cores under load: 0.8 s per call against
+        0.45 ms for "gaussian"), but at stationarity it gives the tail of the
+        Fokker-Planck law where the single Gaussian's is several times too heavy
+        (benchmarks/bench_lsl.py --part duffing; tests/analysis/lsl/test_risk_mixture.py).
+    options : LSLOptions, optional
+        Options of the mixture propagation (``method="mixture"`` only; default
+        ``LSLOptions()``).  An explicit ``dt`` overrides ``options.dt``, and an
+        ``expectation`` other than "auto" overrides ``options.expectation``; with "auto"
+        the options' own rule is used (LSLOptions' "auto": closed form for the barge,
+        Gauss-Hermite order ``gh_order`` for the crane).
+
+    Raises
+    ------
+    ValueError
+        A bad argument (naming it), or ``options`` given with ``method="gaussian"``.
+    FloatingPointError
+        The Gaussian (or a mixture component) became non-finite.
+    KeyboardInterrupt
+        Re-raised if the mixture propagation was interrupted (a truncated horizon would
+        understate ``reduce="max"``).
     """
+    check_choice("method", method, METHODS)
+    if method == "gaussian" and options is not None:
+        raise ValueError("options is for method='mixture' (the Gaussian kernel has no "
+                         f"options), got {options!r}")
+    if options is not None and not isinstance(options, LSLOptions):
+        raise TypeError(f"options must be LSLOptions, got {type(options).__name__}")
     eps = check_model(params, forcing, eps)
     n_state = spec_of(params).n_state
     z0 = check_vector("z0", z0, n_state)
@@ -69,6 +124,9 @@ def lsl_risk(params: BargeParams, forcing: WaveForcing, z0: np.ndarray, t0: floa
         cubature_rule(expectation, n_state, 3)
     if dt is not None:
         check_real("dt", dt, 0.0, low_open=True)
+    if method == "mixture":
+        return _mixture_risk(params, forcing, z0, p0, t0, horizon, coords, limits, centers,
+                             eps, u, dt, expectation, reduce, options)
     n_steps, h = n_rk4_steps(forcing, horizon, dt)
     wave = np.array([forcing.wave_amplitude * forcing.k_r, forcing.wave_amplitude * forcing.k_i,
                      forcing.omega, forcing.mean_force])
@@ -85,6 +143,40 @@ def lsl_risk(params: BargeParams, forcing: WaveForcing, z0: np.ndarray, t0: floa
     if reduce == "final":
         return out[-1].copy()
     return out
+
+
+def _mixture_risk(params, forcing, z0, p0, t0, horizon, coords, limits, centers, eps, u, dt,
+                  expectation, reduce, options) -> np.ndarray:
+    """The ``method="mixture"`` branch of :func:`lsl_risk` (arguments validated there)."""
+    opt = LSLOptions() if options is None else options
+    if dt is not None:
+        opt = dataclasses.replace(opt, dt=float(dt))
+    if expectation != "auto":
+        opt = dataclasses.replace(opt, expectation=expectation)
+    if opt.expectation == "closed_form" and spec_of(params).is_crane:
+        raise ValueError("options.expectation='closed_form' is for the barge (BargeParams) only")
+    n_steps, _ = n_rk4_steps(forcing, horizon, opt.dt)
+    # record every step for "max" / "path"; for "final" only the start and the end
+    every = n_steps if reduce == "final" else 1
+    res = propagate(params, forcing, GaussianMixture.single(z0, 0.5 * (p0 + p0.T)), float(t0),
+                    horizon, opt, eps=eps, u=u, record_every=every)
+    if not res.completed:
+        raise KeyboardInterrupt("lsl_risk: the mixture propagation was interrupted")
+    if reduce == "final":
+        return _mixture_tails(res.mixtures[-1], coords, limits, centers)
+    out = np.empty((len(res.mixtures), len(coords)))
+    last, row = None, None
+    for k, mix in enumerate(res.mixtures):
+        if mix is not last:  # a held stationary mixture is recorded as the same object
+            last, row = mix, _mixture_tails(mix, coords, limits, centers)
+        out[k] = row
+    return out.max(axis=0) if reduce == "max" else out
+
+
+def _mixture_tails(mix: GaussianMixture, coords: list, limits: list, centers: list) -> np.ndarray:
+    """P(|z_d - c_d| > x_d) of a mixture for each threshold (exact per component)."""
+    return np.array([mix.tail_mass(d, lim, c) for d, lim, c in zip(coords, limits, centers,
+                                                                   strict=True)])
 
 
 def _initial_covariance(cov0: object, n_state: int) -> np.ndarray:
