@@ -355,6 +355,15 @@ def task_controllers(task: Task | str, *, ppo: bool = True,
             ctrls[name] = str(path)
             info[name] = {"kind": "ppo", "file": path.name, "seed": meta.get("seed"),
                           "timesteps": meta.get("config", {}).get("timesteps")}
+        from agents.learners import load_policy
+        from agents.suite_tuning import shipped_task_learners
+
+        for name, (path, meta) in shipped_task_learners(task).items():
+            ctrls[name] = load_policy(path, task.id)
+            cfg = meta.get("config", {})
+            info[name] = {"kind": "learner", "file": path.name, "seed": meta.get("seed"),
+                          "timesteps": cfg.get("timesteps", meta.get("timesteps")),
+                          "algo": meta.get("algo", cfg.get("algo"))}
     return ctrls, info
 
 

@@ -91,6 +91,9 @@ def _task_section(name: str, r: Mapping[str, Any]) -> list[str]:
                 desc.append(f"{c}: R x {d['R_scale']:g}, Qv x {d['Qv_scale']:g}")
             elif d.get("kind") == "ppo":
                 desc.append(f"{c}: {d['file']} ({d.get('timesteps')} steps, seed {d.get('seed')})")
+            elif d.get("kind") == "learner":
+                desc.append(f"{c}: {d['file']} ({d.get('algo')}, {d.get('timesteps')} steps, "
+                            f"seed {d.get('seed')})")
         if desc:
             lines += ["", "Controllers: " + "; ".join(desc) + "."]
     lines += _rare_section(r.get("rare"))
@@ -137,16 +140,19 @@ def _rare_section(rare: Mapping[str, Any] | None) -> list[str]:
     return lines
 
 
-def _ppo_spread(r: Mapping[str, Any]) -> str | None:
-    """Mean +- sd over the PPO training seeds of the headline P."""
-    ps = {c: m["p_alpha"]["estimate"] for c, m in r["headline"].items() if c.startswith("ppo")}
+def _ppo_spread(r: Mapping[str, Any], prefix: str = "ppo", label: str = "PPO") -> str | None:
+    """Mean +- sd over the training seeds (controllers ``<prefix>_s<seed>``) of the
+    headline P."""
+    ps = {c: m["p_alpha"]["estimate"] for c, m in r["headline"].items()
+          if c.startswith(prefix + "_s")}
     if len(ps) < 2:
         return None
     import numpy as np
 
     v = np.array(list(ps.values()))
     each = ", ".join(f"{c} {p:.3f}" for c, p in ps.items())
-    return f"PPO over {len(ps)} training seeds: {v.mean():.3f} +- {v.std(ddof=1):.3f} ({each})"
+    return (f"{label} over {len(ps)} training seeds: {v.mean():.3f} +- {v.std(ddof=1):.3f} "
+            f"({each})")
 
 
 def markdown(results: Mapping[str, Mapping[str, Any]], *, completed: bool,
@@ -157,9 +163,10 @@ def markdown(results: Mapping[str, Mapping[str, Any]], *, completed: bool,
                                                "  **Interrupted**: finished tasks only."), ""]
     for name, r in results.items():
         lines += _task_section(name, r)
-        spread = _ppo_spread(r)
-        if spread:
-            lines[-3:-3] = ["", spread + "."]
+        for prefix, label in (("ppo", "PPO"), ("residual", "Residual PPO-Lagrangian")):
+            spread = _ppo_spread(r, prefix, label)
+            if spread:
+                lines[-3:-3] = ["", spread + "."]
     return "\n".join(lines) + "\n"
 
 

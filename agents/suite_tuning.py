@@ -24,7 +24,8 @@ from offshore_gym.envs.tasks import Task, get_task
 from offshore_gym.validators import check_choice, check_int, check_real
 
 __all__ = ["LQR_FILE", "TRAIN_SEED", "VALIDATION_SEED", "lqr_controller", "regression_settings",
-           "ship_task_policy", "shipped_task_policies", "tune_lqr", "tuned_lqr"]
+           "ship_task_policy", "shipped_task_learners", "shipped_task_policies", "tune_lqr",
+           "tuned_lqr"]
 
 LQR_FILE = Path(__file__).parent / "hyperparams" / "lqr.yml"
 POLICY_DIR = Path(__file__).parent / "policies"
@@ -135,6 +136,27 @@ def shipped_task_policies(task: Task | str, directory: str | Path | None = None,
         meta_path = z.with_suffix(".json")
         meta = json.loads(meta_path.read_text()) if meta_path.exists() else {}
         out[f"ppo_s{z.stem.rsplit('_s', 1)[1]}"] = (z, meta)
+    return out
+
+
+#: File-name prefixes of the risk-aware learners shipped per task (issue 12), each
+#: ``<prefix>_<task name>_s<seed>.zip`` with its JSON record; loaded by
+#: :func:`agents.learners.load_policy` (weights only, checked against the record).
+LEARNER_PREFIXES = ("residual",)
+
+
+def shipped_task_learners(task: Task | str, directory: str | Path | None = None,
+                          ) -> dict[str, tuple[Path, dict[str, Any]]]:
+    """``{"<prefix>_s<seed>": (zip path, JSON record)}`` of the risk-aware learners shipped
+    for the task (:data:`LEARNER_PREFIXES`)."""
+    task = get_task(task)
+    d = POLICY_DIR if directory is None else Path(directory)
+    out: dict[str, tuple[Path, dict[str, Any]]] = {}
+    for prefix in LEARNER_PREFIXES:
+        for z in sorted(d.glob(f"{prefix}_{task.name}_s*.zip")):
+            meta_path = z.with_suffix(".json")
+            meta = json.loads(meta_path.read_text()) if meta_path.exists() else {}
+            out[f"{prefix}_s{z.stem.rsplit('_s', 1)[1]}"] = (z, meta)
     return out
 
 

@@ -62,3 +62,25 @@ def test_policy_reproduces_its_recorded_evaluation(task, name, path, meta):
     np.testing.assert_allclose(got["episode_max_abs_alpha"], rec["episode_max_abs_alpha"],
                                rtol=0, atol=1e-6)
     np.testing.assert_allclose(got["rms_force"], rec["rms_force"], rtol=1e-4)
+
+
+def test_suite_evaluates_the_shipped_risk_aware_learners():
+    # issue 12: the residual PPO-Lagrangian policies shipped for LimitedTagline are in the
+    # suite's controller set, loaded weights-only for the task's env, and act like their
+    # base (LQR+ff) plus a small bounded correction
+    from agents.learners.residual import ResidualPolicy
+    from agents.suite import task_controllers
+    from agents.suite_tuning import shipped_task_learners
+
+    found = shipped_task_learners("LimitedTagline")
+    assert sorted(found) == ["residual_s0", "residual_s1", "residual_s2"]
+    assert sorted(m["seed"] for _, m in found.values()) == [0, 1, 2]
+    ctrls, info = task_controllers("LimitedTagline")
+    for name in found:
+        assert isinstance(ctrls[name], ResidualPolicy)
+        assert info[name]["kind"] == "learner" and info[name]["timesteps"] == 200_000
+    obs = np.zeros((4, 6))
+    obs[:, 4] = 1.0                      # cos phi = 1, sin phi = 0: at the equilibrium
+    u = ctrls["residual_s0"](obs)
+    assert u.shape == (4, 2) and np.all(np.isfinite(u)) and np.all(np.abs(u) <= 1.0)
+    assert shipped_task_learners("Calm") == {}
