@@ -72,7 +72,7 @@ def resolve_risk(risk: RiskFunction | str, env: Any = None) -> RiskFunction:
     """A risk function from a callable or a name.
 
     ``"lsl"`` is :class:`LSLRisk` of ``env`` (the Gaussian-moment estimator
-    ``analysis.lsl.propagate.lsl_risk`` with its defaults).  ``"table"`` is the precomputed
+    ``analysis.lsl.risk.lsl_risk`` with its defaults).  ``"table"`` is the precomputed
     Monte Carlo table :class:`analysis.risk.RiskTable` shipped for the default
     OffshoreCrane-v0
     (``agents/policies/risk_table_crane.npz``: P(|alpha| > alpha_crit or |X - X_eq| >
@@ -101,7 +101,7 @@ class LSLRisk:
     starting at z (known state: zero covariance) is propagated over ``horizon`` seconds
     under the env's waves and noise with **no control** (the risk if the controller let go);
     the risk is the largest instantaneous probability mass beyond the thresholds over the
-    horizon (:func:`analysis.lsl.propagate.lsl_risk` with ``reduce="max"``), maximized over the
+    horizon (:func:`analysis.lsl.risk.lsl_risk` with ``reduce="max"``), maximized over the
     thresholds: by default |alpha| > alpha_crit and |X - X_eq| > x_crit (the env's cost
     limits).
 
@@ -111,7 +111,7 @@ class LSLRisk:
     horizon : float, optional
         Seconds; default two wave periods.
     thresholds : mapping, optional
-        As :func:`analysis.lsl.propagate.lsl_risk` (coordinates of the state in the internal
+        As :func:`analysis.lsl.risk.lsl_risk` (coordinates of the state in the internal
         order [X, alpha, X', alpha']).
 
     Notes
