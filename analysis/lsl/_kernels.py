@@ -1,7 +1,7 @@
 """Numba kernels of the local statistical linearization (see :mod:`analysis.lsl.propagate`).
 
 :func:`propagate_single` is the single-Gaussian fast path behind
-:func:`analysis.lsl.propagate.lsl_risk`: the same moment equations and RK4 step as
+:func:`analysis.lsl.risk.lsl_risk`: the same moment equations and RK4 step as
 :func:`analysis.lsl.propagate.propagate` (tests compare the two), compiled into one call.  The
 equations of motion are the core's batched kernels ``_rhs_batch`` and ``_jac_batch``
 (:mod:`offshore_gym.models`), evaluated at the cubature points.
