@@ -2,9 +2,11 @@
 
 Usage::
 
-    python benchmarks/bench_core.py [--quick] [--json] [--no-load] [--no-envs]
+    python benchmarks/bench_core.py [--quick] [--json] [--no-load] [--no-envs] [--only jonswap]
 
-Everything is measured in one run, contenders interleaved, so the ratios hold on a shared
+``--only jonswap`` runs the JONSWAP rows of section 1 alone (JONSWAP against white noise,
+interleaved, on every thread and on one; without the old JONSWAP kernel, which takes
+minutes).  Everything is measured in one run, contenders interleaved, so the ratios hold on a shared
 machine where the absolute rates do not.  Sections:
 
 1. Kernels (path-steps/s, white noise): the split kernels (serial/parallel builds picked
@@ -74,6 +76,20 @@ def best_time(fn: Callable[[], object], repeats: int) -> float:
     return best
 
 
+def best_times(fns: tuple[Callable[[], object], ...], repeats: int) -> list[float]:
+    """Best wall times of the calls ``fns``, interleaved (one call of each per round, so a
+    change of the machine's load affects all alike), after one warm-up call each."""
+    for fn in fns:
+        fn()
+    best = [math.inf] * len(fns)
+    for _ in range(repeats):
+        for i, fn in enumerate(fns):
+            t0 = time.perf_counter()
+            fn()
+            best[i] = min(best[i], time.perf_counter() - t0)
+    return best
+
+
 @contextmanager
 def threads(n: int | None):
     old = numba.get_num_threads()
@@ -139,11 +155,11 @@ class Case:
         return self.n * self.steps / best_time(fn, repeats)
 
 
-def bench_kernels(quick: bool, repeats: int) -> list[dict]:
+def bench_kernels(quick: bool, repeats: int, jonswap_only: bool = False) -> list[dict]:
     n, steps = (20_000, 64) if quick else (100_000, 128)
     rows = []
     for model in ("barge", "crane"):
-        for scheme in ("euler_maruyama", "heun", "rk4"):
+        for scheme in () if jonswap_only else ("euler_maruyama", "heun", "rk4"):
             c = Case(model, scheme, "white", n, steps)
             new, old = c.new(), c.old()
             r_new, r_old = c.rate(new, repeats), c.rate(old, repeats)
@@ -157,11 +173,18 @@ def bench_kernels(quick: bool, repeats: int) -> list[dict]:
             nj = n // 4
             white = Case(model, scheme, "white", nj, steps)
             jons = Case(model, scheme, "jonswap", nj, steps)
-            r_w, r_j = white.rate(white.new(), repeats), jons.rate(jons.new(), repeats)
-            r_jold = jons.rate(jons.old(), 1) if quick else jons.rate(jons.old(), repeats)
+            pair = (white.new(), jons.new())
+            t_w, t_j = best_times(pair, repeats)
+            with threads(1):
+                t_w1, t_j1 = best_times(pair, repeats)
+            if jonswap_only:  # the old JONSWAP kernel takes minutes: left out
+                r_jold = math.nan
+            else:
+                r_jold = jons.rate(jons.old(), 1) if quick else jons.rate(jons.old(), repeats)
+            r_j = nj * steps / t_j
             rows.append({"model": model, "scheme": scheme, "noise": "jonswap", "new": r_j,
-                         "old": r_jold, "ratio_old": r_j / r_jold, "white_new": r_w,
-                         "cost_vs_white": r_w / r_j,
+                         "old": r_jold, "ratio_old": r_j / r_jold, "white_new": nj * steps / t_w,
+                         "cost_vs_white": t_j / t_w, "cost_vs_white_1_thread": t_j1 / t_w1,
                          "harmonics": jons.sim.forcing.n_harmonics})
     return rows
 
@@ -458,7 +481,8 @@ def print_report(r: dict) -> None:
         else:
             print(f"  {k['model']:5} {k['scheme']:14} JONSWAP ({k['harmonics']} harmonics) "
                   f"new {fmt(k['new']):>8} old {fmt(k['old']):>8} x{k['ratio_old']:.1f}; "
-                  f"cost vs white noise x{k['cost_vs_white']:.2f} (target <= 2)")
+                  f"cost vs white noise x{k['cost_vs_white']:.2f}, 1 thread "
+                  f"x{k['cost_vs_white_1_thread']:.2f} (target <= 2)")
     p = r.get("peers")
     if p:
         print(f"\n2. barge Heun peers ({p['paths']} paths x {p['steps']} steps), path-steps/s")
@@ -509,6 +533,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-load", action="store_true", help="skip the loaded measurements")
     ap.add_argument("--no-envs", action="store_true", help="skip the vector environments")
     ap.add_argument("--repeats", type=int, default=None, help="timed repetitions (best of)")
+    ap.add_argument("--only", choices=("jonswap",), default=None,
+                    help="only the JONSWAP rows of the kernel table (JONSWAP vs white noise)")
     args = ap.parse_args(argv)
     repeats = args.repeats or (3 if args.quick else 5)
     from offshore_gym.parallel import threading_layer
@@ -518,14 +544,15 @@ def main(argv: list[str] | None = None) -> int:
         "machine": f"{platform.machine()}, {os.cpu_count()} cpus, {numba.get_num_threads()} "
                    f"numba threads ({layer} layer, OMP_WAIT_POLICY="
                    f"{os.environ.get('OMP_WAIT_POLICY')}), numba {numba.__version__}",
-        "kernels": bench_kernels(args.quick, repeats),
-        "peers": bench_peers(args.quick, repeats),
-        "calls": bench_calls(repeats, not args.no_load),
-        "cutoff": bench_cutoff(repeats),
+        "kernels": bench_kernels(args.quick, repeats, jonswap_only=args.only == "jonswap"),
     }
-    if not args.no_envs:
+    if args.only is None:
+        result["peers"] = bench_peers(args.quick, repeats)
+        result["calls"] = bench_calls(repeats, not args.no_load)
+        result["cutoff"] = bench_cutoff(repeats)
+    if args.only is None and not args.no_envs:
         result["vector_envs"] = bench_vector_envs(args.quick, repeats, not args.no_load)
-    if not args.no_load:
+    if args.only is None and not args.no_load:
         result["loaded_kernels"] = bench_loaded_kernels(args.quick, repeats)
     if args.json:
         print(json.dumps(result, indent=2, allow_nan=True))

@@ -240,6 +240,102 @@ def jonswap_coefficients(phases: np.ndarray, jamp: np.ndarray,
 JCHUNK = 32
 
 
+#: Doubles per explicit SIMD vector of the JONSWAP sum (512 bits; LLVM splits the vector
+#: into two or four where the CPU has narrower registers, with the same results).
+SIMD_WIDTH = 8
+#: The register tile of the JONSWAP sum: rows (half steps) x vectors of paths.  Measured
+#: one-thread cost per path-evaluation of 64 harmonics on this machine (a Sapphire Rapids
+#: Xeon, AVX-512): 4.9-5.1 ns for 4 x 4, 5.0-5.2 ns for 8 x 2, 5.6-9 ns for 6 x 2, 4 x 2,
+#: 8 x 3; 15 ns for the plain loop over the paths (issue 16).
+TILE_ROWS, TILE_VECTORS = 4, 4
+TILE_PATHS = SIMD_WIDTH * TILE_VECTORS
+
+
+def _make_tile(n_rows: int, n_vectors: int):
+    """A numba intrinsic computing a register tile of :func:`_wave_forces`.
+
+    ``tile(table, j0, jj, stride, cs, sn, ca, cb, out, b)`` writes out[jj + r stride,
+    b + i] for r < ``n_rows`` and i < ``n_vectors`` x :data:`SIMD_WIDTH`.  Its accumulators
+    (one vector per row and vector of paths) stay in registers for the whole harmonic loop,
+    so each coefficient vector of ``ca``/``cb`` is loaded once per tile instead of once per
+    half step, and the per-path partial sums never go through memory.  The arithmetic of
+    every lane is the scalar form's, in its order: o = 0, o = o + (a_k c - b_k s) for
+    k = 0 .. K-1, then table[j] + o; plain IEEE multiply, subtract and add without
+    fast-math flags (LLVM contracts nothing into FMA), so the bits are the same.
+    """
+    from llvmlite import ir
+    from numba import types
+    from numba.core import cgutils
+    from numba.extending import intrinsic
+
+    def c_array(a):
+        return isinstance(a, types.Array) and a.dtype == types.float64 and a.layout == "C"
+
+    @intrinsic
+    def tile(typingctx, table, j0, jj, stride, cs, sn, ca, cb, out, b):
+        if not all(c_array(a) for a in (table, cs, sn, ca, cb, out)):
+            return None
+        i64 = types.int64
+        sig = types.void(table, i64, i64, i64, cs, sn, ca, cb, out, i64)
+
+        def codegen(context, builder, signature, args):
+            arrays = {}
+            for name, pos in (("table", 0), ("cs", 4), ("sn", 5), ("ca", 6), ("cb", 7),
+                              ("out", 8)):
+                ty = signature.args[pos]
+                arrays[name] = (ty, context.make_array(ty)(context, builder, args[pos]))
+            j0_v, jj_v, stride_v, b_v = args[1], args[2], args[3], args[9]
+            vty = ir.VectorType(ir.DoubleType(), SIMD_WIDTH)
+            lane0 = ir.Constant(ir.IntType(32), 0)
+            splat = ir.Constant(ir.VectorType(ir.IntType(32), SIMD_WIDTH), [0] * SIMD_WIDTH)
+
+            def ptr(name, *idx):
+                ty, ary = arrays[name]
+                return cgutils.get_item_pointer(context, builder, ty, ary, list(idx))
+
+            def vptr(name, *idx):
+                return builder.bitcast(ptr(name, *idx), vty.as_pointer())
+
+            def broadcast(x):
+                v = builder.insert_element(ir.Constant(vty, ir.Undefined), x, lane0)
+                return builder.shuffle_vector(v, ir.Constant(vty, ir.Undefined), splat)
+
+            def const(n):
+                return ir.Constant(ir.IntType(64), n)
+
+            rows = [builder.add(jj_v, builder.mul(stride_v, const(r))) for r in range(n_rows)]
+            steps = [builder.add(j0_v, r) for r in rows]
+            cols = [builder.add(b_v, const(SIMD_WIDTH * v)) for v in range(n_vectors)]
+            # allocas of the entry block: LLVM promotes them to registers
+            acc = [[cgutils.alloca_once_value(builder, ir.Constant(vty, [0.0] * SIMD_WIDTH))
+                    for _ in range(n_vectors)] for _ in range(n_rows)]
+            n_harmonics = cgutils.unpack_tuple(builder, arrays["ca"][1].shape)[0]
+            with cgutils.for_range(builder, n_harmonics) as loop:
+                k = loop.index
+                av = [builder.load(vptr("ca", k, c), align=8) for c in cols]
+                bv = [builder.load(vptr("cb", k, c), align=8) for c in cols]
+                for r in range(n_rows):
+                    c = broadcast(builder.load(ptr("cs", steps[r], k)))
+                    s = broadcast(builder.load(ptr("sn", steps[r], k)))
+                    for v in range(n_vectors):
+                        term = builder.fsub(builder.fmul(av[v], c), builder.fmul(bv[v], s))
+                        builder.store(builder.fadd(builder.load(acc[r][v]), term), acc[r][v])
+            for r in range(n_rows):
+                t = broadcast(builder.load(ptr("table", steps[r])))
+                for v in range(n_vectors):
+                    value = builder.fadd(t, builder.load(acc[r][v]))
+                    builder.store(value, vptr("out", rows[r], cols[v]), align=8)
+            return context.get_dummy_value()
+
+        return sig, codegen
+
+    return tile
+
+
+_tile_rows = _make_tile(TILE_ROWS, TILE_VECTORS)
+_tile_row = _make_tile(1, TILE_VECTORS)
+
+
 @njit(cache=True, inline="always")
 def _wave_forces(table, j0, n_half, stride, cs, sn, ca, cb, out):
     """JONSWAP wave forces out[jj, b] at the half steps j0 + jj (jj < n_half, every
@@ -247,21 +343,36 @@ def _wave_forces(table, j0, n_half, stride, cs, sn, ca, cb, out):
 
     Each value is a function of (j, the path's coefficients) alone, summed in harmonic
     order: the same bits whatever the chunking of the steps or the blocking of the paths.
-    The loop over paths is innermost (packed arithmetic).
+    The paths in whole tiles of :data:`TILE_PATHS` go through the register tiles of
+    :func:`_make_tile` (:data:`TILE_ROWS` half steps at a time, then one at a time); the
+    last ``nb % TILE_PATHS`` paths through the plain loop below, the same arithmetic.
     """
     nb = out.shape[1]
+    n_rows = (n_half + stride - 1) // stride
+    n_tiled = nb - nb % TILE_PATHS
+    r = 0
+    while r + TILE_ROWS <= n_rows:
+        for b in range(0, n_tiled, TILE_PATHS):
+            _tile_rows(table, j0, r * stride, stride, cs, sn, ca, cb, out, b)
+        r += TILE_ROWS
+    while r < n_rows:
+        for b in range(0, n_tiled, TILE_PATHS):
+            _tile_row(table, j0, r * stride, stride, cs, sn, ca, cb, out, b)
+        r += 1
+    if n_tiled == nb:
+        return
     for jj in range(0, n_half, stride):
         j = j0 + jj
         o = out[jj]
-        for b in range(nb):
+        for b in range(n_tiled, nb):
             o[b] = 0.0
         for k in range(ca.shape[0]):
             c, s = cs[j, k], sn[j, k]
             ak, bk = ca[k], cb[k]
-            for b in range(nb):
+            for b in range(n_tiled, nb):
                 o[b] += ak[b] * c - bk[b] * s
         t = table[j]
-        for b in range(nb):
+        for b in range(n_tiled, nb):
             o[b] = t + o[b]
 
 

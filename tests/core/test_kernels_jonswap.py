@@ -81,3 +81,36 @@ def test_ensemble_variance_matches_the_sum_of_component_variances() -> None:
     se = np.sqrt((m4 - s2**2) / n)
     assert abs(np.mean(f**2) - s2) <= 5.0 * se
     assert abs(np.mean(f)) <= 5.0 * np.sqrt(s2 / n)
+
+
+def _forces_numpy(table, j0, n_half, stride, cs, sn, ca, cb):
+    """The sum in its defining order, one IEEE operation at a time (NumPy, no FMA)."""
+    out = np.full((n_half, ca.shape[1]), np.nan)
+    for jj in range(0, n_half, stride):
+        j = j0 + jj
+        o = np.zeros(ca.shape[1])
+        for k in range(ca.shape[0]):
+            o = o + (ca[k] * cs[j, k] - cb[k] * sn[j, k])
+        out[jj] = table[j] + o
+    return out
+
+
+def test_register_tiles_give_the_bits_of_the_plain_sum() -> None:
+    """The tiled evaluation (whole tiles of paths and half steps, then the remainders) is
+    bitwise the harmonic-order sum, for block widths around the tile width, both strides
+    (RK4 every half step, Heun every step) and an offset into the tabulated steps."""
+    from offshore_gym.integrators import TILE_PATHS, TILE_ROWS
+
+    rng = np.random.default_rng(16)
+    for nb in (1, TILE_PATHS - 1, TILE_PATHS, TILE_PATHS + 3, 256):
+        for n_harm in (1, 17, 64):
+            n_half = 2 * TILE_ROWS + 3
+            table = rng.standard_normal(n_half + 5)
+            cs, sn = rng.standard_normal((2, n_half + 5, n_harm))
+            ca, cb = rng.standard_normal((2, n_harm, nb))
+            for stride in (1, 2):
+                out = np.full((n_half, nb), np.nan)
+                _wave_forces(table, 5, n_half, stride, cs, sn, np.ascontiguousarray(ca),
+                             np.ascontiguousarray(cb), out)
+                ref = _forces_numpy(table, 5, n_half, stride, cs, sn, ca, cb)
+                assert np.array_equal(out, ref, equal_nan=True), (nb, n_harm, stride)
