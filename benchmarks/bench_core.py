@@ -479,8 +479,10 @@ def print_report(r: dict) -> None:
                   f"{fmt(k['new_1_thread']):>8} old {fmt(k['old_1_thread']):>8} "
                   f"x{k['ratio_old_1_thread']:.2f}{goal}")
         else:
+            old = (f" old {fmt(k['old']):>8} x{k['ratio_old']:.1f}"
+                   if math.isfinite(k["old"]) else "")
             print(f"  {k['model']:5} {k['scheme']:14} JONSWAP ({k['harmonics']} harmonics) "
-                  f"new {fmt(k['new']):>8} old {fmt(k['old']):>8} x{k['ratio_old']:.1f}; "
+                  f"new {fmt(k['new']):>8}{old}; "
                   f"cost vs white noise x{k['cost_vs_white']:.2f}, 1 thread "
                   f"x{k['cost_vs_white_1_thread']:.2f} (target <= 2)")
     p = r.get("peers")

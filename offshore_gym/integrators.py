@@ -244,9 +244,9 @@ JCHUNK = 32
 #: into two or four where the CPU has narrower registers, with the same results).
 SIMD_WIDTH = 8
 #: The register tile of the JONSWAP sum: rows (half steps) x vectors of paths.  Measured
-#: one-thread cost per path-evaluation of 64 harmonics on this machine (a Sapphire Rapids
-#: Xeon, AVX-512): 4.9-5.1 ns for 4 x 4, 5.0-5.2 ns for 8 x 2, 5.6-9 ns for 6 x 2, 4 x 2,
-#: 8 x 3; 15 ns for the plain loop over the paths (issue 16).
+#: one-thread cost per path-evaluation of the sum alone, 64 harmonics, on this machine
+#: (a Sapphire Rapids Xeon, AVX-512): 4.9-5.1 ns for 4 x 4, 5.0-5.2 ns for 8 x 2,
+#: 5.6-9 ns for 6 x 2, 4 x 2 and 8 x 3; 15 ns for the plain loop over the paths (issue 16).
 TILE_ROWS, TILE_VECTORS = 4, 4
 TILE_PATHS = SIMD_WIDTH * TILE_VECTORS
 
@@ -346,15 +346,17 @@ def _wave_forces(table, j0, n_half, stride, cs, sn, ca, cb, out):
     The paths in whole tiles of :data:`TILE_PATHS` go through the register tiles of
     :func:`_make_tile` (:data:`TILE_ROWS` half steps at a time, then one at a time); the
     last ``nb % TILE_PATHS`` paths through the plain loop below, the same arithmetic.
+    Inside a barge kernel (one thread, 64 harmonics) this costs 5.9-6.8 ns per
+    path-evaluation against 15-17 ns for the plain loop (issue 16).
     """
     nb = out.shape[1]
     n_rows = (n_half + stride - 1) // stride
     n_tiled = nb - nb % TILE_PATHS
-    r = 0
-    while r + TILE_ROWS <= n_rows:
-        for b in range(0, n_tiled, TILE_PATHS):
+    n_full = n_rows - n_rows % TILE_ROWS
+    for b in range(0, n_tiled, TILE_PATHS):  # a tile's coefficients stay in L1 meanwhile
+        for r in range(0, n_full, TILE_ROWS):
             _tile_rows(table, j0, r * stride, stride, cs, sn, ca, cb, out, b)
-        r += TILE_ROWS
+    r = n_full
     while r < n_rows:
         for b in range(0, n_tiled, TILE_PATHS):
             _tile_row(table, j0, r * stride, stride, cs, sn, ca, cb, out, b)
