@@ -142,7 +142,7 @@ def shipped_task_policies(task: Task | str, directory: str | Path | None = None,
 #: File-name prefixes of the risk-aware learners shipped per task (issue 12), each
 #: ``<prefix>_<task name>_s<seed>.zip`` with its JSON record; loaded by
 #: :func:`agents.learners.load_policy` (weights only, checked against the record).
-LEARNER_PREFIXES = ("residual",)
+LEARNER_PREFIXES = ("residual", "ppo_lagrangian")
 
 
 def shipped_task_learners(task: Task | str, directory: str | Path | None = None,
