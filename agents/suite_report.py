@@ -163,7 +163,8 @@ def markdown(results: Mapping[str, Mapping[str, Any]], *, completed: bool,
                                                "  **Interrupted**: finished tasks only."), ""]
     for name, r in results.items():
         lines += _task_section(name, r)
-        for prefix, label in (("ppo", "PPO"), ("residual", "Residual PPO-Lagrangian")):
+        for prefix, label in (("ppo", "PPO"), ("residual", "Residual PPO-Lagrangian"),
+                              ("ppo_lagrangian", "PPO-Lagrangian")):
             spread = _ppo_spread(r, prefix, label)
             if spread:
                 lines[-3:-3] = ["", spread + "."]
