@@ -71,7 +71,7 @@ import numpy as np
 from numba import get_parallel_chunksize, njit, prange, set_parallel_chunksize
 
 from . import models, rng
-from .models import P_BA, P_G, P_L, P_M, P_ML, barge_accel, surge_force
+from .models import barge_accel, crane_accel_sc
 from .parallel import serial_work, source_key
 from .rng import normal_draw
 
@@ -485,20 +485,6 @@ def _make_barge(scheme: int, kind: int, parallel: bool):
     return njit(cache=True, parallel=parallel)(advance)
 
 
-@njit(cache=True, inline="always")
-def _crane_accel_sc(x, s, c, v, om, force, tag, p):
-    """:func:`offshore_gym.models.crane_accel` with sin(alpha), cos(alpha) given: the same
-    operations in the same order (the reference-kernel tests check the bits), so that the
-    sines and cosines can be taken in a loop of their own and the rest packs into SIMD."""
-    ml, l = p[P_ML], p[P_L]
-    r1 = l * ml * om * om * s + surge_force(x, v, p) + force
-    r2 = -p[P_G] * l * ml * s - p[P_BA] * om + tag * l * c
-    delta = p[P_M] + ml * s * s
-    xdd = (l * r1 - c * r2) / (l * delta)
-    add = ((p[P_M] + ml) * r2 - l * ml * c * r1) / (l * l * ml * delta)
-    return xdd, add
-
-
 #: Paths per block of the crane kernel: its ~30 rows of stage inputs and rates of CBLOCK
 #: paths (15 kB) stay in the L1 cache.
 CBLOCK = 64
@@ -523,7 +509,7 @@ def _crane_stage(nb, y, sc, ue, frow, fconst, pt, wt, kind, jons, k):
             fr = wt[W_FK] * y[5, b]
         else:
             fr = s
-        xdd, add = _crane_accel_sc(y[0, b], sc[0, b], sc[1, b], y[2, b], y[3, b],
+        xdd, add = crane_accel_sc(y[0, b], sc[0, b], sc[1, b], y[2, b], y[3, b],
                                    fw + fr + ue[0, b], ue[1, b], pt)
         k[0, b], k[1, b], k[2, b], k[3, b] = y[2, b], y[3, b], xdd, add
 

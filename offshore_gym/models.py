@@ -112,8 +112,15 @@ def barge_accel(x, v, force, p):
 @njit(cache=True, inline="always")
 def crane_accel(x, al, v, om, force, tag, p):
     """(X'', alpha'') of Model B; ``force`` = waves + thruster, ``tag`` the tagline force."""
+    return crane_accel_sc(x, np.sin(al), np.cos(al), v, om, force, tag, p)
+
+
+@njit(cache=True, inline="always")
+def crane_accel_sc(x, s, c, v, om, force, tag, p):
+    """:func:`crane_accel` with s = sin(alpha), c = cos(alpha) given, so that a kernel can
+    take the sines and cosines of a block of paths in a loop of their own (the rest then
+    packs into SIMD); the same operations in the same order, hence the same bits."""
     ml, l = p[P_ML], p[P_L]
-    s, c = np.sin(al), np.cos(al)
     r1 = l * ml * om * om * s + surge_force(x, v, p) + force
     r2 = -p[P_G] * l * ml * s - p[P_BA] * om + tag * l * c
     delta = p[P_M] + ml * s * s

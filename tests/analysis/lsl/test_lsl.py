@@ -170,17 +170,25 @@ def test_result_density_tools_on_a_single_gaussian():
     np.testing.assert_allclose(res.tail_mass(0, 0.5), tail, rtol=1e-10)
 
 
-def test_crane_small_noise_stationary_covariance_is_the_linear_lyapunov_solution():
-    # small noise, no wave: the crane's moment equations at the linearization's P_inf are
-    # stationary up to the nonlinearity, relative O(sigma_X^2 / L^2) with L = sqrt(c1 / 3 c3)
-    # the length where the cubic stiffness equals the linear one (measured 6.4e-4 at
-    # sigma_X = 0.052 m, L = 2.1 m: (sigma_X / L)^2 = 6.1e-4)
+def _crane_small_noise():
+    """The crane at rest under small white noise (eps = 1e4 N s^1/2, no wave): params,
+    forcing, eps, equilibrium, the Jacobian A and the linearization's stationary
+    covariance P_inf."""
     cp = CraneParams()
     forcing = WaveForcing(wave_amplitude=0.0)
     eps = 1.0e4
     z_eq = equilibrium(cp, 0.0)
     a, b = jacobian(cp, z_eq)
     p_inf = solve_continuous_lyapunov(a, -eps**2 * np.outer(b[:, 0], b[:, 0]))
+    return cp, forcing, eps, z_eq, a, p_inf
+
+
+def test_crane_small_noise_stationary_covariance_is_the_linear_lyapunov_solution():
+    # small noise, no wave: the crane's moment equations at the linearization's P_inf are
+    # stationary up to the nonlinearity, relative O(sigma_X^2 / L^2) with L = sqrt(c1 / 3 c3)
+    # the length where the cubic stiffness equals the linear one (measured 6.4e-4 at
+    # sigma_X = 0.052 m, L = 2.1 m: (sigma_X / L)^2 = 6.1e-4)
+    cp, forcing, eps, z_eq, a, p_inf = _crane_small_noise()
     for kind in ("gauss_hermite", "unscented"):
         dmu, dp = moment_rates(cp, z_eq[None], p_inf[None], 0.0, eps, kind, cubature_rule(kind, 4))
         assert np.abs(dmu).max() < 1e-12
@@ -614,12 +622,7 @@ def test_dirac_start_crane_matches_the_linearized_lyapunov_transient():
     # small noise at the equilibrium: the transient of the linearization, up to the
     # nonlinearity's relative O(3 c3 var X / c1) (as in the stationary test above) and the
     # RK4 error (measured 5.6e-6 / 1.4e-5 on the diagonal at t = 1 / 2 s)
-    cp = CraneParams()
-    forcing = WaveForcing(wave_amplitude=0.0)
-    eps = 1.0e4
-    z_eq = equilibrium(cp, 0.0)
-    a, b = jacobian(cp, z_eq)
-    p_inf = solve_continuous_lyapunov(a, -eps**2 * np.outer(b[:, 0], b[:, 0]))
+    cp, forcing, eps, z_eq, a, p_inf = _crane_small_noise()
     res = propagate(cp, forcing, _dirac(z_eq), 0.0, 2.0, LSLOptions(), eps=eps)
     assert res.stats["splits"] == 0
     for t in (1.0, 2.0):
