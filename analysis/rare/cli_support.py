@@ -9,13 +9,13 @@ import numpy as np
 
 from offshore_gym.forcing import WaveForcing
 from offshore_gym.params import BargeParams
-from offshore_gym.validators import check_choice
+from offshore_gym.validators import check_choice, check_int
 
 from .ams import batch_sizes, multilevel_splitting
 from .montecarlo import monte_carlo
 from .problems import Policy, SeaProblem
 from .result import RareResult
-from .subset import subset_simulation
+from .subset import repeated_subset, subset_simulation
 
 __all__ = ["METHODS", "estimate", "level_figure", "level_plot"]
 
@@ -25,19 +25,24 @@ METHODS = ("ams", "subset", "mc")
 def estimate(params: BargeParams, forcing: WaveForcing, *, method: str, threshold: float,
              horizon: float, seed: int, policy: Policy | None = None,
              b_force: np.ndarray | None = None, skip: float = 0.0, score: str = "auto",
-             n: int = 1000, k: int = 10, p0: float = 0.1) -> RareResult:
+             n: int = 1000, k: int = 10, p0: float = 0.1, repeats: int = 1) -> RareResult:
     """P(max over the horizon of the score > threshold) for one model, sea and controller.
 
     ``n`` is the sample size: paths (mc), samples per level (subset), particles in all
     (ams, with ``k`` killed per iteration in all: :func:`~analysis.rare.ams.batch_sizes`
-    cuts both into 10 independent batches).  See :class:`~analysis.rare.problems.SeaProblem` for
-    the other arguments.
+    cuts both into 10 independent batches).  ``repeats`` > 1 runs subset simulation that many
+    times independently and reports the between-run CoV (:func:`repeated_subset`).  See
+    :class:`~analysis.rare.problems.SeaProblem` for the other arguments.
     """
     method = check_choice("method", method, METHODS)
     problem = SeaProblem(params, forcing, horizon=horizon, policy=policy, b_force=b_force,
                          skip=skip, score=score)
     if method == "mc":
         return monte_carlo(problem, threshold, n_paths=n, seed=seed)
+    repeats = check_int("repeats", repeats, minimum=1)
+    if method == "subset" and repeats > 1:
+        return repeated_subset(problem, threshold, repeats=repeats, n_samples=n, p0=p0,
+                               seed=seed)
     if method == "subset":
         return subset_simulation(problem, threshold, n_samples=n, p0=p0, seed=seed)
     n_b, k_b, r = batch_sizes(n, k)

@@ -206,3 +206,67 @@ def _lower_row(c: float, y: np.ndarray, chains: np.ndarray | None, cond: list[fl
         wilson_interval(0, n, confidence).high)
     est = lognormal_interval(p, cov, confidence, upper_if_zero=zero_high)
     return {"threshold": c, **est.to_dict(), "cov": cov}
+
+
+def repeated_subset(problem, threshold: float, *, repeats: int = 10, n_samples: int = 1000,
+                    p0: float = 0.1, seed: int | None = 0, confidence: float = 0.95,
+                    **options) -> RareResult:
+    """Subset simulation as ``repeats`` independent runs; the estimate is their mean and
+    its CoV the between-run one.
+
+    The Au-Beck CoV of one run assumes the chains' correlation is captured by the
+    indicator autocorrelation of its own chains.  With the controller in the loop on the
+    crane it is not: P(max |alpha| > 0.05 rad) for LQR at sigma = 0.03 (the README's
+    example) read 6.0e-9 ... 3.1e-7 over seeds 1-6, each run claiming CoV 0.45-0.5.  The
+    between-run CoV (the same construction as :func:`~analysis.rare.ams.multilevel_splitting`'s
+    batches) is valid whatever the chains do; with R runs the CoV estimate itself has a
+    chi-square spread of about 1/sqrt(2(R-1)).
+
+    Parameters
+    ----------
+    repeats : int
+        Independent runs R >= 2, seeded by ``numpy.random.SeedSequence(seed).spawn(R)``
+        (the result does not depend on anything else).
+    n_samples, p0, confidence, **options
+        Of each run (:func:`subset_simulation`).
+
+    Returns
+    -------
+    RareResult
+        ``batch_estimates`` the R estimates; ``levels``/``conditional`` those of the first
+        run; ``path_steps`` their sum.  A KeyboardInterrupt keeps the runs finished (at least
+        two are needed for an interval; ``completed=False``).
+    """
+    repeats = check_int("repeats", repeats, minimum=2)
+    if seed is not None:
+        seed = check_int("seed", seed, minimum=0)
+    children = np.random.SeedSequence(seed).spawn(repeats)
+    runs: list[RareResult] = []
+    completed = True
+    try:
+        for child in children:
+            r = subset_simulation(problem, threshold, n_samples=n_samples, p0=p0,
+                                  seed=np.random.default_rng(child), confidence=confidence,
+                                  **options)
+            if not r.completed:
+                completed = False
+                break
+            runs.append(r)
+    except KeyboardInterrupt:
+        completed = False
+    if not completed:
+        warnings.warn(f"repeated subset simulation interrupted after {len(runs)} of "
+                      f"{repeats} runs", RuntimeWarning, stacklevel=2)
+    if not runs:
+        raise KeyboardInterrupt
+    p_r = np.array([r.estimate.estimate for r in runs])
+    p = float(p_r.mean())
+    cov = (float(np.std(p_r, ddof=1)) / (math.sqrt(p_r.size) * p)
+           if p > 0.0 and p_r.size > 1 else math.inf)
+    # every run at 0: a resolution bound, the tightest run's zero-count bound over R runs
+    zero_high = min(float(r.estimate.high) for r in runs) / p_r.size
+    interval = lognormal_interval(p, cov, confidence, upper_if_zero=zero_high)
+    first = runs[0]
+    return RareResult("subset", threshold, interval, cov, max(r.n_levels for r in runs),
+                      sum(r.path_steps for r in runs), first.levels, first.conditional,
+                      completed, batch_estimates=p_r)

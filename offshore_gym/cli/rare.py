@@ -72,6 +72,10 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
                         "default 1000")
     g.add_argument("--k", type=positive_int, default=10,
                    help="particles killed per AMS iteration (default 10, < N)")
+    g.add_argument("--repeats", type=positive_int, default=1, metavar="R",
+                   help="subset: R independent runs, their mean and between-run CoV (default "
+                        "1: one run with the Au-Beck CoV, which can be optimistic with a "
+                        "controller in the loop; R = 10 is the honest choice there)")
     add_common_options(p)
     return p
 
@@ -96,7 +100,7 @@ def run(args: argparse.Namespace) -> dict:
     policy, b_force = _controller(args, params, forcing)
     res = call(LIBRARY, params, forcing, method=args.method, threshold=args.threshold,
                horizon=args.horizon, seed=seed, policy=policy, b_force=b_force,
-               skip=args.skip, n=args.n, k=args.k)
+               skip=args.skip, n=args.n, k=args.k, repeats=args.repeats)
     result = {"model": args.model, "controller": args.controller, "seed": seed,
               "seed_drawn": drawn, "horizon": args.horizon, **res.to_dict()}
     if args.out is not None:

@@ -65,3 +65,16 @@ def test_level_plot_of_degenerate_runs_says_so_and_clips_the_axis():
     normal = level_plot(_result([0.2, 0.5], [0.1, 0.2], 0.02, 0.05, 0.3))
     assert normal.axes[1].get_title() == "estimate 0.02, CoV 0.30"
     assert normal.axes[1].get_ylim()[0] == pytest.approx(0.01)
+
+
+def test_rare_repeats_reports_the_between_run_spread():
+    # --repeats R: R independent subset runs; the summary holds their estimates, whose mean
+    # is the estimate and whose spread gives the CoV
+    res = _run(["rare", "--model", "crane", "--controller", "lqr", "--method", "subset",
+                "--threshold", "0.024", "--horizon", "80", "--skip", "24", "--n", "200",
+                "--seed", "1", "--sigma", "large", "--repeats", "3", "-q"])
+    runs = np.array(res["batch_estimates"])
+    assert runs.shape == (3,) and np.all(runs > 0.0)
+    assert res["probability"]["estimate"] == pytest.approx(runs.mean(), rel=1e-12)
+    assert res["cov"] == pytest.approx(runs.std(ddof=1) / (math.sqrt(3) * runs.mean()),
+                                       rel=1e-9)

@@ -137,3 +137,26 @@ def test_ams_is_unbiased_and_its_batch_cov_is_calibrated():
     cov_emp = float(est.std(ddof=1) / est.mean())
     assert abs(est.mean() - p_ref) <= 3 * est.std(ddof=1) / math.sqrt(reps)
     assert 0.7 <= cov_hat / cov_emp <= 1.3, (cov_hat, cov_emp)
+
+
+def test_repeated_subset_is_the_mean_of_its_independent_runs():
+    # R runs seeded by SeedSequence(seed).spawn(R): the estimate is exactly their mean, the
+    # CoV the between-run one, the cost their sum; it agrees with the exact reference
+    from analysis.rare import repeated_subset
+
+    prob = OscillatorProblem(horizon=10.0)
+    b, reps = 1.2, 5
+    res = repeated_subset(prob, b, repeats=reps, n_samples=200, seed=7)
+    runs = [subset_simulation(prob, b, n_samples=200, seed=np.random.default_rng(child))
+            for child in np.random.SeedSequence(7).spawn(reps)]
+    p_r = np.array([r.estimate.estimate for r in runs])
+    np.testing.assert_array_equal(res.batch_estimates, p_r)
+    assert res.estimate.estimate == p_r.mean()
+    assert res.cov == pytest.approx(p_r.std(ddof=1) / (math.sqrt(reps) * p_r.mean()),
+                                    rel=1e-12)
+    assert res.path_steps == sum(r.path_steps for r in runs)
+    assert res.estimate.low < res.estimate.estimate < res.estimate.high
+    p_ref, cov_ref = isee_probability(prob, b, n_samples=2000, seed=8)
+    assert _log_band(res, p_ref, cov_ref)
+    with pytest.raises(ValueError, match="repeats"):
+        repeated_subset(prob, b, repeats=1, n_samples=200, seed=7)
