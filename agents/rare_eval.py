@@ -195,7 +195,8 @@ def rare_exceedance(env: Any, controller: object, threshold: float, *,
                     k: int | None = None, max_levels: int = 20,
                     env_kwargs: Mapping[str, Any] | None = None,
                     trust_pickle: bool = False, lower: Sequence[float] = (),
-                    score: str = "auto", split_start: bool = False) -> Any:
+                    score: str = "auto", split_start: bool = False,
+                    repeats: int = 1) -> Any:
     """P(max |alpha| over the window > threshold) of ``controller`` on ``env``.
 
     Parameters
@@ -249,7 +250,12 @@ def rare_exceedance(env: Any, controller: object, threshold: float, *,
         Raises :class:`analysis.rare.ThresholdUnreachableError` when the levels stall
         below the threshold.
     """
-    from analysis.rare import monte_carlo, multilevel_splitting, subset_simulation
+    from analysis.rare import (
+        monte_carlo,
+        multilevel_splitting,
+        repeated_subset,
+        subset_simulation,
+    )
     from analysis.rare.ams import batch_sizes
     from offshore_gym.envs.tasks import TASKS, get_task
 
@@ -257,6 +263,21 @@ def rare_exceedance(env: Any, controller: object, threshold: float, *,
     threshold = check_real("threshold", threshold, 0.0, low_open=True)
     seed = check_int("seed", seed, 0)
     n = check_int("n", n, 2)
+    repeats = check_int("repeats", repeats, 1)
+    if repeats > 1 and (method != "subset" or lower):
+        raise ValueError(f"repeats={repeats} is for method='subset' without lower "
+                         f"thresholds, got method={method!r}, lower={list(lower)!r}")
+
+    def subset(**kw: Any) -> Any:
+        # one run (the Au-Beck CoV) or `repeats` independent ones (the between-run CoV,
+        # analysis.rare.repeated_subset: one run's CoV is optimistic with a controller in
+        # the loop)
+        if repeats > 1:
+            return repeated_subset(problem, threshold, repeats=repeats, n_samples=n, p0=p0,
+                                   max_levels=max_levels, seed=seed)
+        return subset_simulation(problem, threshold, n_samples=n, p0=p0,
+                                 max_levels=max_levels, seed=seed, **kw)
+
     task = None
     if hasattr(env, "headline"):
         task = env
@@ -282,14 +303,11 @@ def rare_exceedance(env: Any, controller: object, threshold: float, *,
             raise ValueError("split_start needs the crane's alpha score counted from t = 0 "
                              f"(window_start=0), got window_start={start}")
         problem.start_cap = threshold
-        rest = subset_simulation(problem, threshold, n_samples=n, p0=p0,
-                                 max_levels=max_levels, seed=seed)
-        return _plus_floor(rest, floor[f"{threshold:g}"])
+        return _plus_floor(subset(), floor[f"{threshold:g}"])
     if method == "mc":
         return monte_carlo(problem, threshold, n_paths=n, batch=min(n, 1024), seed=seed)
     if method == "subset":
-        return subset_simulation(problem, threshold, n_samples=n, p0=p0,
-                                 max_levels=max_levels, seed=seed, lower=lower)
+        return subset(lower=lower)
     # AMS: 10 independent batches (the between-batch CoV), n and k cut among them
     n_b, k_b, r = batch_sizes(n, max(1, n // 10) if k is None else k)
     return multilevel_splitting(problem, threshold, n_particles=n_b, k=k_b, batches=r,
@@ -374,7 +392,7 @@ def describe(result: Any, *, max_levels: int) -> dict[str, Any]:
 def rare_table(env: Any, controllers: Mapping[str, object], thresholds: Sequence[float], *,
                method: str = "subset", seed: int = 0, n: int = 500, max_levels: int = 6,
                window: str | None = None, progress: bool = False,
-               split_start: bool = False) -> dict[str, Any]:
+               split_start: bool = False, repeats: int = 1) -> dict[str, Any]:
     """:func:`rare_exceedance` of every controller at every threshold, as plain types.
 
     Subset simulation runs once per controller, at the highest threshold, and reads the
@@ -383,7 +401,8 @@ def rare_table(env: Any, controllers: Mapping[str, object], thresholds: Sequence
     and the next lower one is run instead.  Other methods run each threshold, a higher
     threshold being bounded by monotonicity (P(score > c) is non-increasing in c) once a
     lower one's upper end is below the budget's resolution p0^(max_levels - 1).
-    ``split_start`` (:func:`rare_exceedance`) runs each threshold too.
+    ``split_start`` (:func:`rare_exceedance`) and ``repeats`` > 1 (independent subset runs,
+    the between-run CoV) run each threshold too.
 
     Returns ``{controller: {str(threshold): describe(...) + {"wall_seconds"}}}``; a
     threshold the levels cannot reach is ``{"status": "not reached", "level": L,
@@ -404,8 +423,11 @@ def rare_table(env: Any, controllers: Mapping[str, object], thresholds: Sequence
     try:
         for name, ctrl in controllers.items():
             out[name] = {}
-            run = _one_run if method == "subset" and not split_start else _each_threshold
+            one = method == "subset" and not split_start and repeats == 1
+            run = _one_run if one else _each_threshold
             kw = {"split_start": True} if split_start else {}
+            if repeats > 1:
+                kw["repeats"] = repeats
             run(out[name], env, ctrl, ths, method=method, seed=seed, n=n,
                 max_levels=max_levels, window=window, **kw)
             if bar is not None:

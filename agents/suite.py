@@ -378,7 +378,13 @@ RARE_MAX_COUNT = 10
 #: (rare_eval.rare_exceedance, split_start) and only the rest is simulated: 300 samples
 #: resolve every Calm controller (plain subset needed 1000 for CoV ~0.45 at 6e-7, and its
 #: Au-Beck CoV was optimistic there).
-RARE_SAMPLES, RARE_LEVELS = 300, 7
+#: RARE_REPEATS > 1 makes each estimate that many independent runs (the between-run CoV,
+#: analysis.rare.repeated_subset), the honest interval with a controller in the loop, where
+#: one run's Au-Beck CoV proved optimistic (crane + LQR: 0.45-0.5 claimed, six seeds spread
+#: 6e-9 ... 3e-7).  Not yet the default: 5 runs of 100 samples took 322 s on Calm and their
+#: levels stalled below 0.03 rad (too few samples per level), so the suite keeps one run of
+#: 300 until a budget that resolves every cell is measured.
+RARE_SAMPLES, RARE_LEVELS, RARE_REPEATS = 300, 7, 1
 #: PPO zips trained on a task's env but not named after the task (Calm = the default env).
 RARE_EXTRA_PPO = {"Calm": {"ppo_crane": Path(__file__).parent / "policies" / "ppo_crane.zip"}}
 
@@ -414,13 +420,13 @@ def rare_part(task: Task | str, controllers: Mapping[str, object],
         if ths:
             table.update(rare_table(task, {name: ctrl}, ths, seed=seed, n=RARE_SAMPLES,
                                     max_levels=RARE_LEVELS, progress=progress,
-                                    split_start=floor is not None))
+                                    split_start=floor is not None, repeats=RARE_REPEATS))
         table.setdefault(name, {})
         for c in RARE_THRESHOLDS[task.name]:
             if f"{c:g}" not in table[name] and round(c, 4) in counts:
                 table[name][f"{c:g}"] = {"status": "mc", "count": round(counts[round(c, 4)])}
     return {"method": "subset" if floor is None else "subset+start",
-            "window": task.headline, "n_samples": RARE_SAMPLES,
+            "window": task.headline, "n_samples": RARE_SAMPLES, "repeats": RARE_REPEATS,
             "max_levels": RARE_LEVELS, "p0": 0.1, "seed": seed,
             "thresholds": list(RARE_THRESHOLDS[task.name]), "max_count": RARE_MAX_COUNT,
             "table": table, "wall_seconds": time.perf_counter() - t0, "start_floor": floor}

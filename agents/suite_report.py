@@ -121,6 +121,10 @@ def _rare_section(rare: Mapping[str, Any] | None) -> list[str]:
     else:
         how = ("one run per controller at its highest threshold, the lower ones read off "
                "the same run; the Au-Beck CoV")
+    reps = rare.get("repeats", 1)
+    if reps > 1:
+        how += (f"; each estimate the mean of {reps} independent runs, its CoV the "
+                "between-run one")
     lines = ["", f"Rare events (subset simulation, {rare['n_samples']} samples per level, "
              f"p0 = {rare['p0']:g}, at most {rare['max_levels']} levels, window "
              f"{rare['window']}; where the plain-MC count is below {rare['max_count']}; "

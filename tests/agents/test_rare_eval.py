@@ -238,3 +238,17 @@ def test_a_split_result_with_no_rest_above_its_floor_is_an_upper_bound() -> None
     assert rare_eval.fmt(tiny) == "< 4e-09 (levels reached 0.06)"
     big = rare_eval.describe(rare_eval._plus_floor(rest, 5.7e-7), max_levels=7)
     assert big["status"] == "estimate" and big["low"] == 5.7e-7 and big["cov"] < 0.01
+
+
+def test_repeats_give_the_mean_of_independent_subset_runs() -> None:
+    # repeats=R: R independent subset runs with the controller in the loop, their mean and
+    # between-run CoV (analysis.rare.repeated_subset), agreeing with the one-run estimator
+    # within the combined intervals; R > 1 is refused where it does not apply
+    rep = rare_exceedance(ENV, damping, THRESHOLD, method="subset", n=100, seed=4,
+                          env_kwargs=SHORT, repeats=3)
+    runs = np.asarray(rep.batch_estimates)
+    assert runs.shape == (3,) and rep.estimate.estimate == pytest.approx(runs.mean())
+    assert rep.cov == pytest.approx(runs.std(ddof=1) / (math.sqrt(3) * runs.mean()))
+    assert 3e-3 < rep.estimate.estimate < 3e-2      # P ~ 1e-2 on this case (pilot above)
+    with pytest.raises(ValueError, match="repeats"):
+        rare_exceedance(ENV, damping, THRESHOLD, method="ams", repeats=2, env_kwargs=SHORT)
