@@ -72,6 +72,18 @@ def chol_psd(a, out):
 
 
 @njit(cache=True, inline="always")
+def lyapunov_rate(amat, cov, ggt, d, dcov):
+    """dP/dt = G G^T + A P + P A^T over the leading d x d block (``ggt`` holds G G^T), in
+    the summation order both moment kernels use."""
+    for i in range(d):
+        for j in range(d):
+            s = ggt[i, j]
+            for k in range(d):
+                s += amat[i, k] * cov[k, j] + cov[i, k] * amat[j, k]
+            dcov[i, j] = s
+
+
+@njit(cache=True, inline="always")
 def _norm_moments(m, s):
     # E[X^2], E[X^3], E[X|X|], E[|X|] of X ~ N(m, s^2)
     if s > 0.0:
@@ -127,12 +139,7 @@ def _rates(key):
                     for j in range(n):
                         amat[i, j] += w * jac[k, i, j]
                         ggt[i, j] += gi * bmat[k, j, 0]
-        for i in range(n):
-            for j in range(n):
-                s = ggt[i, j]
-                for k in range(n):
-                    s += amat[i, k] * cov[k, j] + cov[i, k] * amat[j, k]
-                dcov[i, j] = s
+        lyapunov_rate(amat, cov, ggt, n, dcov)
     return _rates
 
 

@@ -17,7 +17,7 @@ import math
 import numpy as np
 
 from analysis.lsl import _kernels as lsl_kernels
-from analysis.lsl._kernels import chol_psd
+from analysis.lsl._kernels import chol_psd, lyapunov_rate
 from offshore_gym import models
 from offshore_gym.models import _jac_batch, _rhs_batch
 from offshore_gym.parallel import keyed_njit
@@ -69,12 +69,7 @@ def _stage(key):
                     work[i, j] += gi * bmat[k, j, 0]
                 amat[i, n] += w * bmat[k, i, 1]
                 amat[i, n + 1] += w * bmat[k, i, 2]
-        for i in range(d):
-            for j in range(d):
-                s = work[i, j]
-                for k in range(d):
-                    s += amat[i, k] * cov[k, j] + cov[i, k] * amat[j, k]
-                dcov[i, j] = s
+        lyapunov_rate(amat, cov, work, d, dcov)
     return _stage
 
 
