@@ -38,10 +38,24 @@ from offshore_gym.parallel import set_torch_threads
 from offshore_gym.params import BargeParams
 from offshore_gym.validators import check_choice, check_int, check_real
 
-__all__ = ["PROJECT_ALGOS", "REGRESSION_SETTINGS", "RESIDUAL_ALGOS", "ScaledInputPolicy",
+__all__ = ["PROJECT_ALGOS", "REGRESSION_SETTINGS", "RESIDUAL_ALGOS", "RISKS", "SHAPING_KEYS",
+           "ScaledInputPolicy",
            "StepTimer", "TrainingConfig", "TrainingResult", "algo_hyperparams",
            "register_algorithms",
-           "regression_figures", "run_training", "ship", "train_algorithm", "zoo_policy"]
+           "regression_figures", "risk_shaping_options", "run_training", "ship",
+           "train_algorithm", "zoo_policy"]
+
+#: The risks of the shaping (:attr:`TrainingConfig.risk`).
+RISKS = ("lsl", "table", "closed_loop")
+#: Keys of the ``risk_shaping:`` mapping of a hyperparameter-file entry (or of
+#: ``--hyperparams``): the shaping settings of :class:`TrainingConfig` without ``risk_``.
+SHAPING_KEYS = ("risk", "kappa", "mode", "policy", "horizon")
+#: Default horizon of the closed-loop shaping risk, s (see
+#: :data:`agents.learners.closed_loop_risk.DEFAULT_RISK_HORIZON`).
+DEFAULT_RISK_HORIZON = 30.0
+#: Learners whose own closed loop ``risk_policy="self"`` can linearize (SB3 actor-critics
+#: acting directly on the env).
+SELF_RISK_ALGOS = ("ppo", "ppo_lagrangian")
 
 
 @dataclass(frozen=True)
@@ -68,12 +82,23 @@ class TrainingConfig:
         Noise level of the env's own forcing (only without ``forcing``).
     hyperparams : mapping, optional
         Overrides of the hyperparameter file.
-    risk : {None, "lsl", "table"}
-        Risk shaping: the LSL estimate, or the Monte Carlo risk table ``risk_table``
-        (default: the shipped table, checked against the env).
+    risk : {None, "lsl", "table", "closed_loop"}
+        Risk shaping: the uncontrolled LSL estimate, the Monte Carlo risk table
+        ``risk_table`` (default: the shipped table, checked against the env), or the
+        closed-loop LSL risk (:func:`agents.learners.closed_loop_risk.closed_loop_risk`:
+        P(exceedance within ``risk_horizon`` | obs, ``risk_policy`` in the loop)).  None:
+        no shaping, unless the hyperparameter entry has a ``risk_shaping:`` mapping
+        (keys :data:`SHAPING_KEYS`; giving both is an error).
     kappa : float
         Weight of the risk (reward units), >= 0.
     risk_mode : {"potential", "penalty"}
+        Phi = -kappa risk (r + gamma Phi(s') - Phi(s), policy-invariant for a fixed risk
+        function) or r - kappa risk(s).
+    risk_policy : {"lqr_ff", "lqr", "self"}
+        For ``risk="closed_loop"``: the tuned LQR+ff / LQR of the suite task (a fixed
+        potential) or the learner's own current weights (PPO and PPO-Lagrangian only).
+    risk_horizon : float
+        For ``risk="closed_loop"``: seconds, > 0 (default 30 s, the calibrated horizon).
     eval_freq, checkpoint_freq : int
         Periods in timesteps.
     numba_threads : int
@@ -95,6 +120,8 @@ class TrainingConfig:
     risk_table: Path | None = None
     kappa: float = 1.0
     risk_mode: str = "potential"
+    risk_policy: str = "lqr_ff"
+    risk_horizon: float = DEFAULT_RISK_HORIZON
     eval_freq: int = 20_000
     checkpoint_freq: int = 50_000
     numba_threads: int = 1
@@ -133,9 +160,18 @@ class TrainingResult:
 
 
 def _risk_function(config: TrainingConfig, env_kwargs: dict[str, Any]) -> Any:
-    """``"lsl"`` (resolved by agents.shaping) or the risk table checked against the env."""
+    """``"lsl"`` (resolved by agents.shaping), the risk table checked against the env, or
+    the closed-loop risk of ``risk_policy`` over ``risk_horizon``."""
     if config.risk == "lsl":
         return "lsl"
+    if config.risk == "closed_loop":
+        from agents.learners.closed_loop_risk import closed_loop_risk
+
+        if config.risk_policy == "self" and config.algo not in SELF_RISK_ALGOS:
+            raise ValueError(f"risk_policy='self' needs an actor-critic acting on the env "
+                             f"({', '.join(SELF_RISK_ALGOS)}), got algo {config.algo!r}")
+        return closed_loop_risk(config.env_id, config.risk_policy, config.risk_horizon,
+                                env_kwargs)
     from analysis.risk.estimators import RiskTable
 
     env = gym.make(config.env_id, **env_kwargs)
@@ -145,6 +181,47 @@ def _risk_function(config: TrainingConfig, env_kwargs: dict[str, Any]) -> Any:
         raise ValueError(f"risk_table: {exc}") from None
     finally:
         env.close()
+
+
+def risk_shaping_options(config: TrainingConfig,
+                         env_kwargs: dict[str, Any] | None = None) -> dict[str, Any] | None:
+    """The keyword arguments of :class:`agents.shaping.RiskShapingVecEnv` for ``config``'s
+    shaping settings (None without ``risk``), checked before anything is built.
+
+    Raises
+    ------
+    ValueError
+        For an unknown ``risk``, ``risk_mode`` or ``risk_policy``, a ``kappa`` < 0, a
+        ``risk_horizon`` <= 0, a fixed ``risk_policy`` on an env without a tuned baseline,
+        or ``risk_policy="self"`` for a learner that cannot be linearized.
+    """
+    from agents.shaping import MODES
+
+    if config.risk is None:
+        return None
+    check_choice("risk", config.risk, RISKS)
+    check_choice("risk_mode", config.risk_mode, MODES)
+    kappa = check_real("kappa", config.kappa, 0.0)
+    kwargs = config.env_kwargs() if env_kwargs is None else env_kwargs
+    return {"risk": _risk_function(config, kwargs), "kappa": kappa, "mode": config.risk_mode}
+
+
+def _shaping_config(config: TrainingConfig, spec: Any) -> TrainingConfig:
+    """``config`` with the shaping settings of a ``risk_shaping:`` hyperparameter mapping."""
+    import dataclasses
+
+    if not isinstance(spec, Mapping):
+        raise ValueError(f"risk_shaping must be a mapping with keys {list(SHAPING_KEYS)}, "
+                         f"got {spec!r}")
+    unknown = set(spec) - set(SHAPING_KEYS)
+    if unknown:
+        raise ValueError(f"risk_shaping: unknown keys {sorted(unknown)} (allowed "
+                         f"{list(SHAPING_KEYS)})")
+    if "risk" not in spec:
+        raise ValueError(f"risk_shaping needs a 'risk' ({list(RISKS)}), got {dict(spec)!r}")
+    names = {"risk": "risk", "kappa": "kappa", "mode": "risk_mode", "policy": "risk_policy",
+             "horizon": "risk_horizon"}
+    return dataclasses.replace(config, **{names[k]: v for k, v in spec.items()})
 
 
 def _set_threads(numba_threads: int) -> None:
@@ -171,11 +248,17 @@ def run_training(config: TrainingConfig) -> TrainingResult:
     except gym.error.Error:
         raise ValueError(f"env: {config.env_id!r} is not a registered environment") from None
     env_kwargs = config.env_kwargs()
-    shaping = None
-    if config.risk is not None:
-        check_choice("risk", config.risk, ("lsl", "table"))
-        shaping = {"risk": _risk_function(config, env_kwargs),
-                   "kappa": check_real("kappa", config.kappa, 0.0), "mode": config.risk_mode}
+    try:
+        spec = algo_hyperparams(config.algo, config.env_id,
+                                config.hyperparams).get("risk_shaping")
+    except TypeError as exc:
+        raise ValueError(str(exc)) from None
+    if spec is not None:
+        if config.risk is not None:
+            raise ValueError(f"risk: give --risk ({config.risk!r}) or a risk_shaping "
+                             f"hyperparameter ({spec!r}), not both")
+        config = _shaping_config(config, spec)
+    shaping = risk_shaping_options(config, env_kwargs)
     _set_threads(check_int("numba_threads", config.numba_threads, 1))
     out = Path(config.out)
     completed = True
@@ -198,7 +281,13 @@ def run_training(config: TrainingConfig) -> TrainingResult:
     # the timing of this invocation (a resumed run appends a new entry)
     timing_file = out / "timing.json"
     history = json.loads(timing_file.read_text()) if timing_file.exists() else []
-    history.append({**timer.to_dict(), "completed": completed, "timesteps": steps})
+    entry = {**timer.to_dict(), "completed": completed, "timesteps": steps}
+    risk = (shaping or {}).get("risk")
+    if hasattr(risk, "seconds"):  # the shaping risk's own cost (outside the env's step)
+        entry.update(risk_seconds=risk.seconds, risk_calls=risk.calls, risk_states=risk.states,
+                     risk_share=risk.seconds / timer.total_seconds
+                     if timer.total_seconds > 0 else 0.0)
+    history.append(entry)
     from offshore_gym.cli.output import atomic_write_text
 
     atomic_write_text(timing_file, json.dumps(history, indent=1) + "\n")
@@ -278,17 +367,45 @@ def algo_hyperparams(algo: str, env_id: str, overrides: Mapping[str, Any] | None
     ValueError
         For an unknown algorithm, a missing entry or an unknown key in the file, or a
         ``policy_kwargs`` outside the whitelist of :func:`agents.loading.parse_policy_kwargs`
-        (the zoo would ``eval`` it).
+        (the zoo would ``eval`` it), or a ``risk_shaping`` that is not a mapping of
+        :data:`SHAPING_KEYS` with a ``risk``.
+
+    Notes
+    -----
+    Any entry (and the overrides) may hold ``risk_shaping: {risk: closed_loop, kappa: 10,
+    mode: potential, policy: lqr_ff, horizon: 30}``: the shaping of the training env
+    (:class:`TrainingConfig`'s settings without ``risk_``; an override replaces the file's
+    mapping as a whole).  It is returned as given and popped by the experiment before
+    the algorithm sees its keywords.
     """
     from agents.ppo import _check_env_wrapper, _policy_kwargs, resolve_hyperparams
 
     algos = register_algorithms()
     check_choice("algo", algo, sorted(algos))
     file = hyperparams_file(algo) if path is None else Path(path)
+    overrides = dict(overrides or {})
+    spec = overrides.pop("risk_shaping", None)
     if algo == "ppo":
-        hp = resolve_hyperparams(env_id, dict(overrides) if overrides else None, file)
+        from agents.ppo import _META_KEYS, _PPO_KEYS, _check_hyperparams, load_hyperparams
+
+        if spec is None and "risk_shaping" not in load_hyperparams(env_id, file):
+            hp = resolve_hyperparams(env_id, overrides or None, file)
+        else:  # resolve_hyperparams without the shaping key (not a PPO keyword)
+            hp = load_hyperparams(env_id, file)
+            file_spec = hp.pop("risk_shaping", None)
+            spec = file_spec if spec is None else spec
+            unknown = set(overrides) - set(_META_KEYS) - set(_PPO_KEYS)
+            if unknown:
+                raise TypeError(f"unknown hyperparameters {sorted(unknown)}")
+            hp.update(overrides)
+            unknown = set(hp) - set(_META_KEYS) - set(_PPO_KEYS)
+            if unknown:
+                raise ValueError(f"unknown keys {sorted(unknown)} for {env_id!r} in the "
+                                 "hyperparameter file")
+            _check_env_wrapper(hp.get("env_wrapper"))
+            _check_hyperparams(hp)
         _policy_kwargs(hp.get("policy_kwargs"))  # the whitelist, before anything is built
-        return hp
+        return _with_shaping(hp, spec, algo, env_id)
     if not file.is_file():
         raise ValueError(f"algo: no hyperparameter file {file} for {algo!r}")
     import yaml
@@ -301,10 +418,12 @@ def algo_hyperparams(algo: str, env_id: str, overrides: Mapping[str, Any] | None
     if algo in RESIDUAL_ALGOS:
         allowed |= set(RESIDUAL_KEYS)
     hp = dict(table[env_id])
-    unknown = set(overrides or {}) - allowed
+    file_spec = hp.pop("risk_shaping", None)
+    spec = file_spec if spec is None else spec
+    unknown = set(overrides) - allowed
     if unknown:
         raise TypeError(f"unknown hyperparameters {sorted(unknown)} for {algo}")
-    hp.update(overrides or {})
+    hp.update(overrides)
     unknown = set(hp) - allowed
     if unknown:
         raise ValueError(f"unknown keys {sorted(unknown)} for {algo} / {env_id!r} in {file}")
@@ -322,7 +441,16 @@ def algo_hyperparams(algo: str, env_id: str, overrides: Mapping[str, Any] | None
         from agents.learners.lagrangian import check_budget
 
         check_budget(hp["budget"])
-    return hp
+    return _with_shaping(hp, spec, algo, env_id)
+
+
+def _with_shaping(hp: dict[str, Any], spec: Any, algo: str, env_id: str) -> dict[str, Any]:
+    """``hp`` with a checked ``risk_shaping`` mapping (keys only; the values are checked
+    when the shaping is built), or as is without one."""
+    if spec is None:
+        return hp
+    _shaping_config(TrainingConfig(algo=algo, env_id=env_id), spec)
+    return {**hp, "risk_shaping": dict(spec)}
 
 
 def _experiment_class() -> type:
@@ -380,6 +508,11 @@ def _experiment_class() -> type:
 
         def _preprocess_hyperparams(self, hyperparams: dict[str, Any]) -> Any:
             hyperparams = dict(hyperparams)
+            spec = hyperparams.pop("risk_shaping", None)  # the file's shaping, not a keyword
+            if spec is not None and self.risk_shaping is None:  # (run_training resolved it)
+                cfg = _shaping_config(TrainingConfig(algo=self.algo,
+                                                     env_id=self.env_name.gym_id), spec)
+                self.risk_shaping = risk_shaping_options(cfg, dict(self.env_kwargs))
             self.gamma = float(hyperparams.get("gamma", 0.99))
             policy_kwargs = _policy_kwargs(hyperparams.get("policy_kwargs"))
             if hyperparams.pop("env_wrapper", None):  # ScaleObservation (checked before)
@@ -406,6 +539,17 @@ def _experiment_class() -> type:
                     {"agents.learners.residual.residual_wrapper":
                      {"task": self.env_name.gym_id, "scale": scale, "base": kind}}, *extra]
             return super()._preprocess_hyperparams(hyperparams)
+
+        def setup_experiment(self) -> Any:
+            """The zoo's setup; then a shaping risk of the learner's own closed loop
+            (``risk_policy="self"``: :class:`agents.learners.closed_loop_risk.PolicyRisk`)
+            is attached to the model just created (the same torch module: it follows the
+            weights as they train)."""
+            result = super().setup_experiment()
+            risk = (self.risk_shaping or {}).get("risk")
+            if result is not None and hasattr(risk, "attach"):
+                risk.attach(result[0])
+            return result
 
         def create_envs(self, n_envs: int, eval_env: bool = False, no_log: bool = False) -> Any:
             kwargs = self.eval_env_kwargs if eval_env else self.env_kwargs
@@ -584,7 +728,7 @@ def train_algorithm(
     _write_identity(ckpt_dir, identity)
     eval_cb = next(cb for cb in exp.callbacks if isinstance(cb, EvalCallback))
     _write_run_record(out, _run_config(algo, env_id, seed, total, hp, model, env_kwargs,
-                                       risk_shaping, exp, resumed), overrides or None)
+                                       exp.risk_shaping, exp, resumed), overrides or None)
 
     rows = _read_curve(out / "learning_curve.csv") if resumed is not None else []
     rows = [r for r in rows if float(r["timesteps"]) <= start]
@@ -631,9 +775,7 @@ def _run_config(algo: str, env_id: str, seed: int, total: int, hp: dict[str, Any
         "hyperparams": dict(hp),
         "resolved_policy_kwargs": repr(model.policy_kwargs),
         "env_kwargs": {k: repr(v) for k, v in env_kwargs.items()},
-        "risk_shaping": None if not risk_shaping else {
-            k: (getattr(v, "__qualname__", repr(v)) if callable(v) else v)
-            for k, v in risk_shaping.items()},
+        "risk_shaping": _shaping_record(risk_shaping, exp.gamma),
         "engine": f"rl_zoo3 {__import__('rl_zoo3').__version__} ExperimentManager "
                   "(OffshoreExperiment: native batched vector env)",
         "eval_freq": exp.eval_freq * exp.n_envs, "n_eval_episodes": exp.n_eval_episodes,
@@ -646,6 +788,21 @@ def _run_config(algo: str, env_id: str, seed: int, total: int, hp: dict[str, Any
                      "torch": str(torch.__version__), "gymnasium": gym.__version__,
                      "numpy": np.__version__},
     }
+
+
+def _shaping_record(risk_shaping: dict[str, Any] | None, gamma: float) -> dict[str, Any] | None:
+    """The shaping of a run as plain data: kappa, mode, gamma, the risk's name and, for the
+    closed-loop risk, its ``settings`` (policy, horizon, the baseline's tuning)."""
+    if not risk_shaping:
+        return None
+    rec = {k: (getattr(v, "__qualname__", repr(v)) if callable(v) else v)
+           for k, v in risk_shaping.items()}
+    rec.setdefault("gamma", gamma)
+    settings = getattr(risk_shaping.get("risk"), "settings", None)
+    if isinstance(settings, Mapping):
+        rec["closed_loop"] = {k: (float(v) if isinstance(v, (int, float)) and
+                                  not isinstance(v, bool) else v) for k, v in settings.items()}
+    return rec
 
 
 def _write_run_record(out: Path, config: dict[str, Any],

@@ -8,6 +8,10 @@ to the action box).  :class:`PolicyRisk` is a risk callable obs -> P for
 Ng, Harada & Russell 1999; or the penalty form) whose policy is attached after the model
 exists -- the shaping wrapper is built before the learner, and the risk follows the
 learner's current weights (the same torch module) while it trains.
+:class:`FixedPolicyRisk` is the same risk under a fixed controller (the task's tuned LQR or
+LQR+ff: a fixed potential, so the shaping is exactly policy-invariant), and
+:func:`closed_loop_risk` builds either from the names of ``offshore-gym train --risk
+closed_loop --risk-policy {lqr_ff,lqr,self} --risk-horizon H``.
 """
 
 from __future__ import annotations
@@ -16,7 +20,17 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["PolicyRisk", "analytic_policy_of", "torch_policy_of"]
+__all__ = ["DEFAULT_RISK_HORIZON", "RISK_POLICIES", "FixedPolicyRisk", "PolicyRisk",
+           "analytic_policy_of", "closed_loop_risk", "torch_policy_of"]
+
+#: The policies whose closed loop defines the shaping risk: the task's tuned LQR+ff or LQR
+#: (fixed), or the learner itself ("self", attached once the model exists).
+RISK_POLICIES = ("lqr_ff", "lqr", "self")
+#: Default horizon of the shaping risk, s: 30 s is ~2.7 pendulum periods (11 s) and ~4 wave
+#: periods (8 s), inside the 50 s that gamma = 0.99 discounts over at 0.5 s steps; it is
+#: the horizon the closed-loop LSL is calibrated at against Monte Carlo clones (README,
+#: issue 12), at 0.7-0.8 ms per state in batches of 256 (~23 ms per call of 16 states).
+DEFAULT_RISK_HORIZON = 30.0
 
 
 def analytic_policy_of(pol: Any, n_mech: int = 4) -> Any:
@@ -94,6 +108,14 @@ class PolicyRisk:
         self.horizon = check_real("horizon", horizon, 0.0, low_open=True)
         self.lsl = lsl
         self._est: Any = None
+        #: Wall time spent in the risk (s), its calls and the observations they held.
+        self.seconds, self.calls, self.states = 0.0, 0, 0
+        #: What the run record shows (policy "self": the learner's current weights).
+        self.settings: dict[str, Any] = {"risk": "closed_loop", "policy": "self",
+                                         "horizon": self.horizon, **lsl}
+
+    def __repr__(self) -> str:
+        return f"PolicyRisk(policy='self', horizon={self.horizon:g})"
 
     def attach(self, model: Any) -> PolicyRisk:
         from analysis.risk.closed_loop import ClosedLoopLSL
@@ -104,4 +126,116 @@ class PolicyRisk:
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         if self._est is None:
             raise RuntimeError("PolicyRisk: attach(model) before the first call")
-        return self._est(np.atleast_2d(np.asarray(obs, dtype=np.float64)))
+        return _timed(self, self._est, obs)
+
+
+class FixedPolicyRisk:
+    """obs -> closed-loop risk (:class:`~analysis.risk.closed_loop.ClosedLoopLSL`) under a
+    fixed linear feedback: with it the potential Phi = -kappa r is a fixed function of the
+    observation, so the shaping is exactly policy-invariant (Ng, Harada & Russell 1999).
+
+    Parameters
+    ----------
+    env : offshore env or Task (white-noise sea)
+    policy : :class:`~analysis.risk.closed_loop.LinearFeedback`
+    horizon : float
+        Seconds, > 0.
+    settings : mapping, optional
+        What the run record shows of this risk (name of the policy, its tuning).
+    **lsl : keyword arguments of :class:`~analysis.risk.closed_loop.ClosedLoopLSL`
+    """
+
+    def __init__(self, env: Any, policy: Any, horizon: float,
+                 settings: dict[str, Any] | None = None, **lsl: Any) -> None:
+        from analysis.risk.closed_loop import ClosedLoopLSL
+
+        self._est = ClosedLoopLSL(env, policy, horizon, **lsl)
+        self.horizon = self._est.horizon
+        #: Wall time spent in the risk (s), its calls and the observations they held.
+        self.seconds, self.calls, self.states = 0.0, 0, 0
+        self.settings: dict[str, Any] = {"risk": "closed_loop", "horizon": self.horizon,
+                                         **(settings or {}), **lsl}
+
+    def __repr__(self) -> str:
+        return (f"FixedPolicyRisk(policy={self.settings.get('policy')!r}, "
+                f"horizon={self.horizon:g})")
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        return _timed(self, self._est, obs)
+
+
+def _timed(owner: Any, est: Any, obs: np.ndarray) -> np.ndarray:
+    """est(obs) as float64 (N,), its wall time added to ``owner.seconds``."""
+    import time
+
+    obs = np.atleast_2d(np.asarray(obs, dtype=np.float64))
+    t0 = time.perf_counter()
+    try:
+        return est(obs)
+    finally:
+        owner.seconds += time.perf_counter() - t0
+        owner.calls += 1
+        owner.states += obs.shape[0]
+
+
+def closed_loop_risk(env_id: str, risk_policy: str = "lqr_ff",
+                     horizon: float = DEFAULT_RISK_HORIZON,
+                     env_kwargs: dict[str, Any] | None = None) -> FixedPolicyRisk | PolicyRisk:
+    """The closed-loop shaping risk of ``offshore-gym train --risk closed_loop``.
+
+    Parameters
+    ----------
+    env_id : str
+        The training env id; the risk is propagated under its physics (``env_kwargs``).
+    risk_policy : {"lqr_ff", "lqr", "self"}
+        The tuned LQR+ff / LQR of the suite task of ``env_id`` (a fixed potential:
+        :class:`FixedPolicyRisk`), or the learner's own current weights
+        (:class:`PolicyRisk`, to be attached to the model once it exists).
+    horizon : float
+        Seconds, > 0 (default :data:`DEFAULT_RISK_HORIZON`).
+    env_kwargs : mapping, optional
+        Constructor arguments of the training env.
+
+    Raises
+    ------
+    ValueError
+        For a horizon <= 0, an unknown ``risk_policy``, a fixed ``risk_policy`` on an env
+        that is not a suite task with a tuned baseline, or a sea the closed-loop LSL does
+        not model (JONSWAP); each message names the argument and its value.
+    """
+    import gymnasium as gym
+
+    from analysis.risk.closed_loop import ClosedLoopLSL, LinearFeedback
+    from offshore_gym.validators import check_choice, check_real
+
+    check_choice("risk_policy", risk_policy, RISK_POLICIES)
+    if isinstance(horizon, bool) or not isinstance(horizon, (int, float, np.floating,
+                                                            np.integer)):
+        raise ValueError(f"risk_horizon must be a number of seconds > 0, got {horizon!r}")
+    horizon = check_real("risk_horizon", horizon, 0.0, low_open=True)
+    env = gym.make(env_id, **(env_kwargs or {}))
+    try:
+        task = env.unwrapped.task
+        n_act, n_mech = task.B_force.shape[1], task.n_mech
+        if risk_policy == "self":
+            policy, settings = LinearFeedback(np.zeros((n_act, n_mech))), None
+        else:
+            from agents.learners.residual import base_controller
+
+            try:
+                ctrl, info = base_controller(env_id, risk_policy)
+            except ValueError as exc:
+                raise ValueError(f"risk_policy={risk_policy!r} needs a suite task with a tuned "
+                                 f"baseline; env_id {env_id!r} has none ({exc})") from None
+            policy = LinearFeedback(ctrl.K, ctrl.K_w if ctrl.feedforward else None)
+            settings = {"policy": risk_policy, "env_id": env_id,
+                        **{k: v for k, v in info.items() if k != "kind"}}
+        try:
+            if risk_policy == "self":  # the learner's weights come later: check the sea now
+                ClosedLoopLSL(task, policy, horizon)
+                return PolicyRisk(task, horizon)
+            return FixedPolicyRisk(task, policy, horizon, settings)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"risk='closed_loop' on env_id {env_id!r}: {exc}") from None
+    finally:
+        env.close()

@@ -73,14 +73,26 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
                         "--resume the total to reach, so a larger value extends the run")
     p.add_argument("--hyperparams", default=None, metavar="JSON",
                    help='overrides of the file, e.g. \'{"n_envs": 8, "n_steps": 128}\'')
-    p.add_argument("--risk", choices=["lsl", "table"], default=None,
-                   help="risk shaping: lsl = the Gaussian (LSL) exceedance estimate, table = "
-                        "the Monte Carlo risk table of analysis.risk (--risk-table)")
+    p.add_argument("--risk", choices=["lsl", "table", "closed_loop"], default=None,
+                   help="risk shaping: lsl = the uncontrolled Gaussian (LSL) exceedance "
+                        "estimate, table = the Monte Carlo risk table of analysis.risk "
+                        "(--risk-table), closed_loop = P(exceedance within --risk-horizon) "
+                        "with --risk-policy in the loop (closed-loop LSL); also from a "
+                        "'risk_shaping:' mapping of the hyperparameter entry")
     p.add_argument("--risk-table", type=Path, default=None, metavar="NPZ",
                    help="risk table file for --risk table (default: the shipped "
                         "agents/policies/risk_table_crane.npz, checked against the env)")
     p.add_argument("--kappa", type=float, default=1.0, help="weight of the risk (reward units)")
-    p.add_argument("--risk-mode", choices=["potential", "penalty"], default="potential")
+    p.add_argument("--risk-mode", choices=["potential", "penalty"], default="potential",
+                   help="potential: r + gamma Phi(s') - Phi(s), Phi = -kappa risk "
+                        "(policy-invariant, Ng et al. 1999); penalty: r - kappa risk(s)")
+    p.add_argument("--risk-policy", default=None, metavar="{lqr_ff,lqr,self}",
+                   help="for --risk closed_loop: the policy in the loop -- the task's tuned "
+                        "LQR+ff or LQR (a fixed potential: exactly policy-invariant; needs a "
+                        "suite task) or self (the learner's current weights); default lqr_ff")
+    p.add_argument("--risk-horizon", type=float, default=None, metavar="SECONDS",
+                   help="for --risk closed_loop: horizon of the risk, s > 0 (default 30: "
+                        "~2.7 pendulum periods, the calibrated horizon)")
     p.add_argument("--eval-freq", type=positive_int, default=20_000, help="timesteps")
     p.add_argument("--checkpoint-freq", type=positive_int, default=50_000, help="timesteps")
     p.add_argument("--numba-threads", type=positive_int, default=1, metavar="N",
@@ -145,11 +157,21 @@ def run(args: argparse.Namespace) -> dict:
         name = ("--algo" if text.startswith("algo") else
                 "--env" if text.startswith("no hyperparameters for env_id") else "--hyperparams")
         raise UsageError(f"{name}: {exc}") from None
+    if args.risk != "closed_loop":
+        given = [f"{flag} {v!r}" for flag, v in (("--risk-policy", args.risk_policy),
+                                                 ("--risk-horizon", args.risk_horizon))
+                 if v is not None]
+        if given:
+            raise UsageError(f"{', '.join(given)}: only with --risk closed_loop (got --risk "
+                             f"{args.risk!r})")
     seed, _ = resolve_seed(args)
+    closed_loop = {} if args.risk != "closed_loop" else {
+        k: v for k, v in (("risk_policy", args.risk_policy),
+                          ("risk_horizon", args.risk_horizon)) if v is not None}
     config = load(CONFIG)(
         algo=args.algo, env_id=args.env, out=Path(args.out), timesteps=args.timesteps, seed=seed,
         hyperparams=hp, risk=args.risk, risk_table=args.risk_table, kappa=args.kappa,
-        risk_mode=args.risk_mode, eval_freq=args.eval_freq,
+        risk_mode=args.risk_mode, **closed_loop, eval_freq=args.eval_freq,
         checkpoint_freq=args.checkpoint_freq, numba_threads=args.numba_threads,
         progress=not args.quiet and not args.json, **env_physics(args))
     return call(LIBRARY, config).to_dict()
