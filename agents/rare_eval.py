@@ -233,7 +233,8 @@ def rare_exceedance(env: Any, controller: object, threshold: float, *,
         EnvConfig fields (e.g. a plant).
     lower : sequence of float
         Subset simulation: lower thresholds estimated from the same run
-        (``result.lower``); ignored by the other methods.
+        (``result.lower``; with ``repeats`` > 1 from each run, combined with the between-run
+        CoV); ignored by the other methods.
     score : {"auto", "alpha", "x"}
         The coordinate whose running max is thresholded (auto: alpha for the crane).
     split_start : bool
@@ -264,9 +265,8 @@ def rare_exceedance(env: Any, controller: object, threshold: float, *,
     seed = check_int("seed", seed, 0)
     n = check_int("n", n, 2)
     repeats = check_int("repeats", repeats, 1)
-    if repeats > 1 and (method != "subset" or lower):
-        raise ValueError(f"repeats={repeats} is for method='subset' without lower "
-                         f"thresholds, got method={method!r}, lower={list(lower)!r}")
+    if repeats > 1 and method != "subset":
+        raise ValueError(f"repeats={repeats} is for method='subset', got method={method!r}")
 
     def subset(**kw: Any) -> Any:
         # one run (the Au-Beck CoV) or `repeats` independent ones (the between-run CoV,
@@ -274,7 +274,7 @@ def rare_exceedance(env: Any, controller: object, threshold: float, *,
         # the loop)
         if repeats > 1:
             return repeated_subset(problem, threshold, repeats=repeats, n_samples=n, p0=p0,
-                                   max_levels=max_levels, seed=seed)
+                                   max_levels=max_levels, seed=seed, **kw)
         return subset_simulation(problem, threshold, n_samples=n, p0=p0,
                                  max_levels=max_levels, seed=seed, **kw)
 
@@ -401,8 +401,9 @@ def rare_table(env: Any, controllers: Mapping[str, object], thresholds: Sequence
     and the next lower one is run instead.  Other methods run each threshold, a higher
     threshold being bounded by monotonicity (P(score > c) is non-increasing in c) once a
     lower one's upper end is below the budget's resolution p0^(max_levels - 1).
-    ``split_start`` (:func:`rare_exceedance`) and ``repeats`` > 1 (independent subset runs,
-    the between-run CoV) run each threshold too.
+    ``repeats`` > 1 makes each run R independent ones (the between-run CoV), the lower
+    thresholds read off each of them; ``split_start`` (:func:`rare_exceedance`) runs each
+    threshold, its score being capped per threshold.
 
     Returns ``{controller: {str(threshold): describe(...) + {"wall_seconds"}}}``; a
     threshold the levels cannot reach is ``{"status": "not reached", "level": L,
@@ -423,7 +424,7 @@ def rare_table(env: Any, controllers: Mapping[str, object], thresholds: Sequence
     try:
         for name, ctrl in controllers.items():
             out[name] = {}
-            one = method == "subset" and not split_start and repeats == 1
+            one = method == "subset" and not split_start
             run = _one_run if one else _each_threshold
             kw = {"split_start": True} if split_start else {}
             if repeats > 1:
@@ -524,5 +525,11 @@ def fmt(row: Mapping[str, Any]) -> str:
         lv = row.get("level")
         return f"< {row['high']:.1g}" + ("" if lv is None else f" (levels reached {lv:.3g})")
     lv = row.get("level")
-    return "not reached" + ("" if lv is None else f" (levels stall at {lv:.3g})")
+    stall = "" if lv is None else f"levels stall at {lv:.3g}"
+    if row["status"] == "bracket":  # agents.suite._bracket
+        if row.get("high") is None:
+            return f">= {row['low']:.2g} (start alone; {stall or 'levels stall'})"
+        return (f"[{row['low']:.2g}, {row['high']:.2g}] (start alone to MC "
+                f"{row['count']}/{row['n_episodes']}; {stall or 'levels stall'})")
+    return "not reached" + ("" if lv is None else f" ({stall})")
 

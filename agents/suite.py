@@ -375,16 +375,15 @@ RARE_THRESHOLDS: dict[str, tuple[float, ...]] = {"Calm": (0.03, 0.05, 0.1)}
 RARE_MAX_COUNT = 10
 #: Subset simulation budget: samples per level, most levels (p0 = 0.1: down to ~1e-7).
 #: With the window from t = 0 the start's exact share 2 Phi(-c / init_std) is split off
-#: (rare_eval.rare_exceedance, split_start) and only the rest is simulated: 300 samples
-#: resolve every Calm controller (plain subset needed 1000 for CoV ~0.45 at 6e-7, and its
-#: Au-Beck CoV was optimistic there).
-#: RARE_REPEATS > 1 makes each estimate that many independent runs (the between-run CoV,
+#: (rare_eval.rare_exceedance, split_start) and only the rest is simulated (plain subset
+#: needed 1000 samples for CoV ~0.45 at 6e-7, and its Au-Beck CoV was optimistic there).
+#: Each estimate is RARE_REPEATS independent runs of RARE_SAMPLES (the between-run CoV,
 #: analysis.rare.repeated_subset), the honest interval with a controller in the loop, where
 #: one run's Au-Beck CoV proved optimistic (crane + LQR: 0.45-0.5 claimed, six seeds spread
-#: 6e-9 ... 3e-7).  Not yet the default: 5 runs of 100 samples took 322 s on Calm and their
-#: levels stalled below 0.03 rad (too few samples per level), so the suite keeps one run of
-#: 300 until a budget that resolves every cell is measured.
-RARE_SAMPLES, RARE_LEVELS, RARE_REPEATS = 300, 7, 1
+#: 6e-9 ... 3e-7).  Measured on Calm: 5 x 300 took 509 s on a loaded machine (one run of
+#: 300: 169 s); 5 x 100 stalled below 0.03 rad.  Where a good controller's levels still
+#: stall just below c (the start nearly decides), the cell is bracketed (_bracket).
+RARE_SAMPLES, RARE_LEVELS, RARE_REPEATS = 300, 7, 5
 #: PPO zips trained on a task's env but not named after the task (Calm = the default env).
 RARE_EXTRA_PPO = {"Calm": {"ppo_crane": Path(__file__).parent / "policies" / "ppo_crane.zip"}}
 
@@ -423,13 +422,33 @@ def rare_part(task: Task | str, controllers: Mapping[str, object],
                                     split_start=floor is not None, repeats=RARE_REPEATS))
         table.setdefault(name, {})
         for c in RARE_THRESHOLDS[task.name]:
-            if f"{c:g}" not in table[name] and round(c, 4) in counts:
-                table[name][f"{c:g}"] = {"status": "mc", "count": round(counts[round(c, 4)])}
+            key = f"{c:g}"
+            if key not in table[name] and round(c, 4) in counts:
+                table[name][key] = {"status": "mc", "count": round(counts[round(c, 4)])}
+            elif (floor is not None and table[name].get(key, {}).get("status")
+                  == "not reached"):
+                table[name][key] = _bracket(table[name][key], floor[key],
+                                            counts.get(round(c, 4)), n_episodes)
     return {"method": "subset" if floor is None else "subset+start",
             "window": task.headline, "n_samples": RARE_SAMPLES, "repeats": RARE_REPEATS,
             "max_levels": RARE_LEVELS, "p0": 0.1, "seed": seed,
             "thresholds": list(RARE_THRESHOLDS[task.name]), "max_count": RARE_MAX_COUNT,
             "table": table, "wall_seconds": time.perf_counter() - t0, "start_floor": floor}
+
+
+def _bracket(row: dict[str, Any], floor: float, count: float | None,
+             n_episodes: int) -> dict[str, Any]:
+    """A split-start cell whose levels stalled: still bounded, from below by the start's
+    exact share and from above by the suite's plain-MC Wilson upper end (if it has one).
+
+    The stall happens where the start nearly decides: the chains climb by pushing
+    |alpha(0)| towards c, and at the cap every proposal is rejected (the top samples tie)."""
+    from offshore_gym.stats import wilson_interval
+
+    high = (float(wilson_interval(round(count), n_episodes).high) if count is not None
+            else None)
+    return {**row, "status": "bracket", "low": floor, "high": high,
+            "count": None if count is None else round(count), "n_episodes": n_episodes}
 
 
 # --- the suite ---------------------------------------------------------------------------------

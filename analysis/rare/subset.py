@@ -228,7 +228,9 @@ def repeated_subset(problem, threshold: float, *, repeats: int = 10, n_samples: 
         Independent runs R >= 2, seeded by ``numpy.random.SeedSequence(seed).spawn(R)``
         (the result does not depend on anything else).
     n_samples, p0, confidence, **options
-        Of each run (:func:`subset_simulation`).
+        Of each run (:func:`subset_simulation`), ``lower`` among them: every run reads the
+        lower thresholds off its own levels, and ``result.lower`` holds their mean with the
+        between-run CoV (one set of R runs for every threshold instead of R per threshold).
 
     Returns
     -------
@@ -260,13 +262,27 @@ def repeated_subset(problem, threshold: float, *, repeats: int = 10, n_samples: 
     if not runs:
         raise KeyboardInterrupt
     p_r = np.array([r.estimate.estimate for r in runs])
-    p = float(p_r.mean())
-    cov = (float(np.std(p_r, ddof=1)) / (math.sqrt(p_r.size) * p)
-           if p > 0.0 and p_r.size > 1 else math.inf)
-    # every run at 0: a resolution bound, the tightest run's zero-count bound over R runs
-    zero_high = min(float(r.estimate.high) for r in runs) / p_r.size
-    interval = lognormal_interval(p, cov, confidence, upper_if_zero=zero_high)
+    interval, cov = _between_runs(p_r, [float(r.estimate.high) for r in runs], confidence)
+    # the lower thresholds (lower=...): each run's CCDF value, combined the same way
+    lower = []
+    for c in sorted({row["threshold"] for r in runs for row in r.lower}):
+        rows = [row for r in runs for row in r.lower if row["threshold"] == c]
+        if len(rows) < len(runs):  # a run that did not pass c (interrupted): leave c out
+            continue
+        est, cov_c = _between_runs(np.array([row["estimate"] for row in rows]),
+                                   [row["high"] for row in rows], confidence)
+        lower.append({"threshold": c, **est.to_dict(), "cov": cov_c})
     first = runs[0]
     return RareResult("subset", threshold, interval, cov, max(r.n_levels for r in runs),
                       sum(r.path_steps for r in runs), first.levels, first.conditional,
-                      completed, batch_estimates=p_r)
+                      completed, batch_estimates=p_r, lower=lower)
+
+
+def _between_runs(p_r: np.ndarray, highs: Sequence[float], confidence: float):
+    """Mean of independent run estimates ``p_r``, its between-run CoV and interval; with
+    every run at 0, the resolution bound min(run upper ends) / R."""
+    p = float(p_r.mean())
+    cov = (float(np.std(p_r, ddof=1)) / (math.sqrt(p_r.size) * p)
+           if p > 0.0 and p_r.size > 1 else math.inf)
+    zero_high = min(highs) / p_r.size
+    return lognormal_interval(p, cov, confidence, upper_if_zero=zero_high), cov

@@ -122,6 +122,31 @@ def test_rare_part_gates_on_the_plain_mc_count(monkeypatch) -> None:
     assert "Rare events (subset simulation" in md and "< 1e-07" in md and "MC: 512 events" in md
 
 
+def test_a_stalled_split_start_cell_is_bracketed(monkeypatch) -> None:
+    # levels that stall just below c where the start nearly decides: the cell is still
+    # bounded, below by the exact start share 2 Phi(-c / 0.01), above by the plain-MC Wilson
+    # upper end of the suite's count (0 of 1024: 1 - 0.05^(1/1024)-like, 3.7e-3)
+    from offshore_gym.stats import wilson_interval
+
+    def fake_table(env, controllers, thresholds, **kw):
+        assert kw["split_start"] and kw["repeats"] == suite.RARE_REPEATS
+        return {name: {f"{c:g}": {"status": "not reached", "level": 0.02999,
+                                  "message": "tie"} for c in thresholds}
+                for name in controllers}
+
+    monkeypatch.setattr(rare_eval, "rare_table", fake_table)
+    monkeypatch.setattr(suite, "RARE_EXTRA_PPO", {})
+    n = 1024
+    curves = {"p": [{"threshold": c, "estimate": 0.0} for c in (0.03, 0.05, 0.1)]}
+    part = suite.rare_part("Calm", {"p": "zero"}, curves, n)
+    cell = part["table"]["p"]["0.03"]
+    exact = math.erfc(0.03 / 0.01 / math.sqrt(2.0))  # 2 Phi(-3)
+    assert cell["status"] == "bracket" and cell["low"] == pytest.approx(exact, rel=1e-12)
+    assert cell["high"] == pytest.approx(float(wilson_interval(0, n).high), rel=1e-12)
+    assert 2.6e-3 < cell["low"] < cell["high"] < 3.8e-3
+    assert rare_eval.fmt(cell).startswith("[0.0027, 0.0037] (start alone to MC 0/1024")
+
+
 def test_rare_table_reads_lower_thresholds_off_one_run(monkeypatch) -> None:
     from analysis.rare import RareResult, ThresholdUnreachableError
     from offshore_gym.stats import Estimate

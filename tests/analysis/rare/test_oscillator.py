@@ -160,3 +160,29 @@ def test_repeated_subset_is_the_mean_of_its_independent_runs():
     assert _log_band(res, p_ref, cov_ref)
     with pytest.raises(ValueError, match="repeats"):
         repeated_subset(prob, b, repeats=1, n_samples=200, seed=7)
+
+
+def test_repeated_subset_reads_lower_thresholds_off_every_run():
+    # lower=...: each run's CCDF value at the lower thresholds, combined as the top one
+    # (mean, between-run CoV); the runs are the same as without lower (it only reads them),
+    # and each lower estimate agrees with the exact reference at its own threshold
+    from analysis.rare import repeated_subset
+
+    prob = OscillatorProblem(horizon=10.0)
+    b, lows, reps = 1.2, (0.8, 1.0), 5
+    res = repeated_subset(prob, b, repeats=reps, n_samples=200, seed=7, lower=lows)
+    plain = repeated_subset(prob, b, repeats=reps, n_samples=200, seed=7)
+    np.testing.assert_array_equal(res.batch_estimates, plain.batch_estimates)
+    runs = [subset_simulation(prob, b, n_samples=200, seed=np.random.default_rng(child),
+                              lower=lows)
+            for child in np.random.SeedSequence(7).spawn(reps)]
+    assert [row["threshold"] for row in res.lower] == list(lows)
+    for i, row in enumerate(res.lower):
+        q = np.array([r.lower[i]["estimate"] for r in runs])
+        assert row["estimate"] == q.mean()
+        assert row["cov"] == pytest.approx(q.std(ddof=1) / (math.sqrt(reps) * q.mean()),
+                                           rel=1e-12)
+        p_ref, cov_ref = isee_probability(prob, lows[i], n_samples=2000, seed=8)
+        # within 3 combined standard errors on the log scale
+        assert abs(math.log(row["estimate"] / p_ref)) <= 3 * math.hypot(row["cov"], cov_ref)
+    assert res.lower[0]["estimate"] > res.lower[1]["estimate"] > res.estimate.estimate
