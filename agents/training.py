@@ -386,24 +386,10 @@ def algo_hyperparams(algo: str, env_id: str, overrides: Mapping[str, Any] | None
     overrides = dict(overrides or {})
     spec = overrides.pop("risk_shaping", None)
     if algo == "ppo":
-        from agents.ppo import _META_KEYS, _PPO_KEYS, _check_hyperparams, load_hyperparams
-
-        if spec is None and "risk_shaping" not in load_hyperparams(env_id, file):
-            hp = resolve_hyperparams(env_id, overrides or None, file)
-        else:  # resolve_hyperparams without the shaping key (not a PPO keyword)
-            hp = load_hyperparams(env_id, file)
-            file_spec = hp.pop("risk_shaping", None)
-            spec = file_spec if spec is None else spec
-            unknown = set(overrides) - set(_META_KEYS) - set(_PPO_KEYS)
-            if unknown:
-                raise TypeError(f"unknown hyperparameters {sorted(unknown)}")
-            hp.update(overrides)
-            unknown = set(hp) - set(_META_KEYS) - set(_PPO_KEYS)
-            if unknown:
-                raise ValueError(f"unknown keys {sorted(unknown)} for {env_id!r} in the "
-                                 "hyperparameter file")
-            _check_env_wrapper(hp.get("env_wrapper"))
-            _check_hyperparams(hp)
+        # the shaping key is not a PPO keyword: popped before resolve_hyperparams' checks
+        hp = resolve_hyperparams(env_id, overrides or None, file, pop=("risk_shaping",))
+        file_spec = hp.pop("_popped").get("risk_shaping")
+        spec = file_spec if spec is None else spec
         _policy_kwargs(hp.get("policy_kwargs"))  # the whitelist, before anything is built
         return _with_shaping(hp, spec, algo, env_id)
     if not file.is_file():
