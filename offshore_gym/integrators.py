@@ -57,10 +57,23 @@ sum_k [a_k cos(phi_ik)] cos(omega_k t) - [a_k sin(phi_ik)] sin(omega_k t): the c
 and sines of omega_k t are shared by all paths and tabulated once per call at the half
 steps (each from its global step index, so a run cut into calls in time gives bitwise
 the same forces as one call), the per-path coefficients once per block and call.  A path
-then costs one multiply-add pair per harmonic per evaluation instead of a cosine, and
+then costs two fused multiply-adds per harmonic per evaluation instead of a cosine, and
 nothing is propagated from step to step, so no error accumulates (a rotating phasor
-would drift and need renormalisation).  It differs from the cosine form by rounding only:
-below 1e-12 of the force amplitude sum_k a_k over 1e4 s (the tests bound it at 1e-9).
+would drift and need renormalisation).  The sum runs in harmonic order, in groups of
+ceil(K / :data:`JGROUPS`) harmonics (at most four groups, the last one may be shorter):
+within a group p = fma(a_k, c_k, p), p = fma(-b_k, s_k, p) from p = 0, and the group
+sums are added in order.  The fused multiply-add is LLVM's ``llvm.fma`` (IEEE-754
+fusedMultiplyAdd, one rounding), never fast-math contraction, so the bits are the same
+on every CPU and compiler; and each value is a function of its half step and the path's
+coefficients alone, so they do not depend on how the steps are cut into calls and chunks
+or the paths into blocks and tiles.  Against the exact sum of the same terms, its error
+is no larger than the unfused form's (multiply, multiply, subtract, add per harmonic,
+used before issue 16): measured over paths and half steps for 1-128 harmonics, the
+maximum is equal up to 5 harmonics and 0.3-0.5 times it from 8 on, the RMS 0.5-0.95
+times it (``tests/core/test_kernels_jonswap.py``).  It differs from the cosine form by
+rounding only: below 1e-12 of the force amplitude sum_k a_k over 1e4 s (the tests bound
+it at 1e-9).  Each chunk of :data:`JCHUNK` steps copies its first row of forces from the
+chunk before instead of summing that half step twice.
 """
 
 from __future__ import annotations
@@ -196,16 +209,42 @@ def _jonswap_coeffs(phases, jamp, lo, nb):
     nh = jamp.shape[0]
     ca = np.empty((nh, nb))
     cb = np.empty((nh, nb))
-    given = phases.shape[1] == 2 * nh
+    if phases.shape[1] == 2 * nh:
+        _transpose_coeffs(phases, nh, lo, nb, ca, cb)
+        return ca, cb
     for k in range(nh):
         for b in range(nb):
-            if given:
-                ca[k, b], cb[k, b] = phases[lo + b, k], phases[lo + b, nh + k]
-            else:
-                ph = phases[lo + b, k]
-                ca[k, b] = jamp[k] * np.cos(ph)
-                cb[k, b] = jamp[k] * np.sin(ph)
+            ph = phases[lo + b, k]
+            ca[k, b] = jamp[k] * np.cos(ph)
+            cb[k, b] = jamp[k] * np.sin(ph)
     return ca, cb
+
+
+@njit(cache=True, inline="always")
+def _transpose_coeffs(coef, nh, lo, nb, ca, cb):
+    # ca[k, b], cb[k, b] = coef[lo + b, k], coef[lo + b, nh + k] in blocks of 8 paths x 8
+    # harmonics: each row of ``coef`` read 64 bytes at a time, each line of ``ca``/``cb``
+    # written whole.  Alone (25000 paths, 64 harmonics) it ran at the speed of a plain
+    # copy of ``coef``, 2.1 ms against 4.8 ms for the plain transpose (a read at a stride
+    # of 2K doubles per value); in the barge RK4 JONSWAP kernel it saves about 3 % of a
+    # 128-step call (issue 16).
+    nb8 = nb - nb % 8
+    nh8 = nh - nh % 8
+    for b0 in range(0, nb8, 8):
+        for k0 in range(0, nh8, 8):
+            for kk in range(8):
+                for bb in range(8):
+                    ca[k0 + kk, b0 + bb] = coef[lo + b0 + bb, k0 + kk]
+            for kk in range(8):
+                for bb in range(8):
+                    cb[k0 + kk, b0 + bb] = coef[lo + b0 + bb, nh + k0 + kk]
+        for k in range(nh8, nh):
+            for bb in range(8):
+                ca[k, b0 + bb] = coef[lo + b0 + bb, k]
+                cb[k, b0 + bb] = coef[lo + b0 + bb, nh + k]
+    for k in range(nh):
+        for b in range(nb8, nb):
+            ca[k, b], cb[k, b] = coef[lo + b, k], coef[lo + b, nh + k]
 
 
 @njit(cache=True)
@@ -243,25 +282,36 @@ JCHUNK = 32
 #: Doubles per explicit SIMD vector of the JONSWAP sum (512 bits; LLVM splits the vector
 #: into two or four where the CPU has narrower registers, with the same results).
 SIMD_WIDTH = 8
-#: The register tile of the JONSWAP sum: rows (half steps) x vectors of paths.  Measured
-#: one-thread cost per path-evaluation of the sum alone, 64 harmonics, on this machine
-#: (a Sapphire Rapids Xeon, AVX-512): 4.9-5.1 ns for 4 x 4, 5.0-5.2 ns for 8 x 2,
-#: 5.6-9 ns for 6 x 2, 4 x 2 and 8 x 3; 15 ns for the plain loop over the paths (issue 16).
+#: The register tile of the JONSWAP sum: rows (half steps) x vectors of paths.  4 x 4 and
+#: 8 x 2 are the fastest in the barge RK4 JONSWAP kernel on this machine (a Sapphire
+#: Rapids Xeon, AVX-512; one thread, 64 harmonics, within the noise of each other); 4 x 2,
+#: 2 x 4, 8 x 1 and 256-bit vectors are 5-15 % slower in the kernel, tiles of 24 paths
+#: leave a tenth of a block to the plain loop (issue 16).
 TILE_ROWS, TILE_VECTORS = 4, 4
 TILE_PATHS = SIMD_WIDTH * TILE_VECTORS
+#: Groups of the JONSWAP sum (:func:`_wave_forces`): K harmonics are summed in groups of
+#: ceil(K / JGROUPS).  A group is summed by fused multiply-adds from zero, and only the
+#: group sums meet the running total, which is what keeps the error below the unfused
+#: form's (see the module notes).  One chain of fused multiply-adds over all harmonics
+#: rounds twice per harmonic at the size of the total: 1.1-1.4 times the unfused form's
+#: error, for about 7 % less time per barge RK4 step (each group costs one addition more
+#: per row and path; groups of 8 harmonics instead of 16 at K = 64 cost 2 % more).
+JGROUPS = 4
 
 
 def _make_tile(n_rows: int, n_vectors: int):
     """A numba intrinsic computing a register tile of :func:`_wave_forces`.
 
-    ``tile(table, j0, jj, stride, cs, sn, ca, cb, out, b)`` writes out[jj + r stride,
+    ``tile(table, j0, jj, stride, cs, sn, ca, cb, out, b, group)`` writes out[jj + r stride,
     b + i] for r < ``n_rows`` and i < ``n_vectors`` x :data:`SIMD_WIDTH`.  Its accumulators
     (one vector per row and vector of paths) stay in registers for the whole harmonic loop,
     so each coefficient vector of ``ca``/``cb`` is loaded once per tile instead of once per
     half step, and the per-path partial sums never go through memory.  The arithmetic of
-    every lane is the scalar form's, in its order: o = 0, o = o + (a_k c - b_k s) for
-    k = 0 .. K-1, then table[j] + o; plain IEEE multiply, subtract and add without
-    fast-math flags (LLVM contracts nothing into FMA), so the bits are the same.
+    every lane is the plain loop's in :func:`_wave_forces`, in its order: o = 0; per group
+    of ``group`` harmonics p = 0, p = fma(a_k, c, p), p = fma(-b_k, s, p) for its k,
+    then o = o + p; finally table[j] + o.  The fused multiply-adds are ``llvm.fma`` calls
+    (correctly rounded on every CPU), the additions plain IEEE additions without fast-math
+    flags, so the bits are the same.
     """
     from llvmlite import ir
     from numba import types
@@ -272,11 +322,11 @@ def _make_tile(n_rows: int, n_vectors: int):
         return isinstance(a, types.Array) and a.dtype == types.float64 and a.layout == "C"
 
     @intrinsic
-    def tile(typingctx, table, j0, jj, stride, cs, sn, ca, cb, out, b):
+    def tile(typingctx, table, j0, jj, stride, cs, sn, ca, cb, out, b, group):
         if not all(c_array(a) for a in (table, cs, sn, ca, cb, out)):
             return None
         i64 = types.int64
-        sig = types.void(table, i64, i64, i64, cs, sn, ca, cb, out, i64)
+        sig = types.void(table, i64, i64, i64, cs, sn, ca, cb, out, i64, i64)
 
         def codegen(context, builder, signature, args):
             arrays = {}
@@ -284,10 +334,12 @@ def _make_tile(n_rows: int, n_vectors: int):
                               ("out", 8)):
                 ty = signature.args[pos]
                 arrays[name] = (ty, context.make_array(ty)(context, builder, args[pos]))
-            j0_v, jj_v, stride_v, b_v = args[1], args[2], args[3], args[9]
+            j0_v, jj_v, stride_v, b_v, group = args[1], args[2], args[3], args[9], args[10]
             vty = ir.VectorType(ir.DoubleType(), SIMD_WIDTH)
             lane0 = ir.Constant(ir.IntType(32), 0)
             splat = ir.Constant(ir.VectorType(ir.IntType(32), SIMD_WIDTH), [0] * SIMD_WIDTH)
+            fma = cgutils.get_or_insert_function(builder.module, ir.FunctionType(vty, [vty] * 3),
+                                                 f"llvm.fma.v{SIMD_WIDTH}f64")
 
             def ptr(name, *idx):
                 ty, ary = arrays[name]
@@ -306,20 +358,38 @@ def _make_tile(n_rows: int, n_vectors: int):
             rows = [builder.add(jj_v, builder.mul(stride_v, const(r))) for r in range(n_rows)]
             steps = [builder.add(j0_v, r) for r in rows]
             cols = [builder.add(b_v, const(SIMD_WIDTH * v)) for v in range(n_vectors)]
+            zero = ir.Constant(vty, [0.0] * SIMD_WIDTH)
             # allocas of the entry block: LLVM promotes them to registers
-            acc = [[cgutils.alloca_once_value(builder, ir.Constant(vty, [0.0] * SIMD_WIDTH))
-                    for _ in range(n_vectors)] for _ in range(n_rows)]
+            acc = [[cgutils.alloca_once_value(builder, zero) for _ in range(n_vectors)]
+                   for _ in range(n_rows)]
+            part = [[cgutils.alloca_once_value(builder, zero) for _ in range(n_vectors)]
+                    for _ in range(n_rows)]
             n_harmonics = cgutils.unpack_tuple(builder, arrays["ca"][1].shape)[0]
-            with cgutils.for_range(builder, n_harmonics) as loop:
-                k = loop.index
-                av = [builder.load(vptr("ca", k, c), align=8) for c in cols]
-                bv = [builder.load(vptr("cb", k, c), align=8) for c in cols]
+            n_groups = builder.sdiv(builder.sub(builder.add(n_harmonics, group), const(1)),
+                                    group)
+            with cgutils.for_range(builder, n_groups) as groups:
+                k0 = builder.mul(groups.index, group)
+                k1 = builder.add(k0, group)
+                k1 = builder.select(builder.icmp_signed("<", k1, n_harmonics), k1, n_harmonics)
                 for r in range(n_rows):
-                    c = broadcast(builder.load(ptr("cs", steps[r], k)))
-                    s = broadcast(builder.load(ptr("sn", steps[r], k)))
                     for v in range(n_vectors):
-                        term = builder.fsub(builder.fmul(av[v], c), builder.fmul(bv[v], s))
-                        builder.store(builder.fadd(builder.load(acc[r][v]), term), acc[r][v])
+                        builder.store(zero, part[r][v])
+                with cgutils.for_range_slice(builder, k0, k1, const(1)) as (k, _):
+                    av = [builder.load(vptr("ca", k, c), align=8) for c in cols]
+                    nbv = [builder.fneg(builder.load(vptr("cb", k, c), align=8)) for c in cols]
+                    for r in range(n_rows):
+                        c = broadcast(builder.load(ptr("cs", steps[r], k)))
+                        s = broadcast(builder.load(ptr("sn", steps[r], k)))
+                        for v in range(n_vectors):
+                            # part + a_k c, then - b_k s: llvm.fma, fused with one rounding
+                            # on every CPU (never split or re-contracted by the optimiser,
+                            # unlike llvm.fmuladd)
+                            o = builder.call(fma, [av[v], c, builder.load(part[r][v])])
+                            builder.store(builder.call(fma, [nbv[v], s, o]), part[r][v])
+                for r in range(n_rows):
+                    for v in range(n_vectors):
+                        total = builder.fadd(builder.load(acc[r][v]), builder.load(part[r][v]))
+                        builder.store(total, acc[r][v])
             for r in range(n_rows):
                 t = broadcast(builder.load(ptr("table", steps[r])))
                 for v in range(n_vectors):
@@ -332,50 +402,109 @@ def _make_tile(n_rows: int, n_vectors: int):
     return tile
 
 
+def _make_fma():
+    """A numba intrinsic ``fma(x, y, z)`` of three float64: x y + z rounded once.
+
+    It emits ``llvm.fma.f64``, IEEE-754 fusedMultiplyAdd, which LLVM must keep fused: a
+    ``vfmadd`` where the CPU has FMA, a correctly rounded library call where it has not,
+    so the bits are the same on every machine.  (``llvm.fmuladd``, what fast-math
+    contraction produces, may be fused or not at the compiler's choice.)
+    """
+    from numba import types
+    from numba.extending import intrinsic
+
+    f64 = types.float64
+
+    @intrinsic
+    def fma(typingctx, x, y, z):
+        if not all(a == f64 for a in (x, y, z)):
+            return None
+
+        def codegen(context, builder, signature, args):
+            return builder.fma(*args)
+
+        return f64(f64, f64, f64), codegen
+
+    return fma
+
+
+_fma = _make_fma()
 _tile_rows = _make_tile(TILE_ROWS, TILE_VECTORS)
 _tile_row = _make_tile(1, TILE_VECTORS)
 
 
 @njit(cache=True, inline="always")
-def _wave_forces(table, j0, n_half, stride, cs, sn, ca, cb, out):
-    """JONSWAP wave forces out[jj, b] at the half steps j0 + jj (jj < n_half, every
-    ``stride``-th) of the paths b of a block: table[j] + sum_k ca[k] cos - cb[k] sin.
+def _group_size(n_harmonics):
+    """Harmonics per group of the JONSWAP sum: ceil(K / :data:`JGROUPS`), at least 1."""
+    return max(1, (n_harmonics + JGROUPS - 1) // JGROUPS)
+
+
+@njit(cache=True, inline="always")
+def _wave_forces(table, j0, first, n_half, stride, cs, sn, ca, cb, out):
+    """JONSWAP wave forces out[jj, b] at the half steps j0 + jj (first <= jj < n_half,
+    every ``stride``-th) of the paths b of a block: table[j] + sum_k ca[k] cos - cb[k] sin.
 
     Each value is a function of (j, the path's coefficients) alone, summed in harmonic
-    order: the same bits whatever the chunking of the steps or the blocking of the paths.
-    The paths in whole tiles of :data:`TILE_PATHS` go through the register tiles of
-    :func:`_make_tile` (:data:`TILE_ROWS` half steps at a time, then one at a time); the
-    last ``nb % TILE_PATHS`` paths through the plain loop below, the same arithmetic.
-    Inside a barge kernel (one thread, 64 harmonics) this costs 5.9-6.8 ns per
-    path-evaluation against 15-17 ns for the plain loop (issue 16).
+    order in groups of :func:`_group_size` harmonics, one fused multiply-add per product
+    (:func:`_make_fma`): within a group p = fma(a_k, c, p), p = fma(-b_k, s, p) from
+    p = 0, then o = o + p from o = 0, and table[j] + o.  So the bits are the same
+    whatever the chunking of the steps or the blocking of the paths.  The paths in whole
+    tiles of :data:`TILE_PATHS` go through the register tiles of :func:`_make_tile`
+    (:data:`TILE_ROWS` half steps at a time, then one at a time); the last
+    ``nb % TILE_PATHS`` paths through the plain loop below, the same arithmetic.
+    Measured on this machine (one thread, 64 harmonics, 256 paths): 3.9 ns per
+    path-evaluation, against 5.0 ns for the unfused form of the same tiles (issue 16).
     """
     nb = out.shape[1]
-    n_rows = (n_half + stride - 1) // stride
+    nh = ca.shape[0]
+    group = _group_size(nh)
+    n_rows = (n_half - first + stride - 1) // stride
     n_tiled = nb - nb % TILE_PATHS
     n_full = n_rows - n_rows % TILE_ROWS
     for b in range(0, n_tiled, TILE_PATHS):  # a tile's coefficients stay in L1 meanwhile
         for r in range(0, n_full, TILE_ROWS):
-            _tile_rows(table, j0, r * stride, stride, cs, sn, ca, cb, out, b)
+            _tile_rows(table, j0, first + r * stride, stride, cs, sn, ca, cb, out, b, group)
     r = n_full
     while r < n_rows:
         for b in range(0, n_tiled, TILE_PATHS):
-            _tile_row(table, j0, r * stride, stride, cs, sn, ca, cb, out, b)
+            _tile_row(table, j0, first + r * stride, stride, cs, sn, ca, cb, out, b, group)
         r += 1
     if n_tiled == nb:
         return
-    for jj in range(0, n_half, stride):
+    part = np.empty(nb)
+    for jj in range(first, n_half, stride):
         j = j0 + jj
         o = out[jj]
         for b in range(n_tiled, nb):
             o[b] = 0.0
-        for k in range(ca.shape[0]):
-            c, s = cs[j, k], sn[j, k]
-            ak, bk = ca[k], cb[k]
+        for k0 in range(0, nh, group):
             for b in range(n_tiled, nb):
-                o[b] += ak[b] * c - bk[b] * s
+                part[b] = 0.0
+            for k in range(k0, min(k0 + group, nh)):
+                c, s = cs[j, k], sn[j, k]
+                ak, bk = ca[k], cb[k]
+                for b in range(n_tiled, nb):
+                    part[b] = _fma(-bk[b], s, _fma(ak[b], c, part[b]))
+            for b in range(n_tiled, nb):
+                o[b] += part[b]
         t = table[j]
         for b in range(n_tiled, nb):
             o[b] = t + o[b]
+
+
+@njit(cache=True, inline="always")
+def _wave_chunk(table, n, n_steps, stride, cs, sn, ca, cb, fw):
+    """The rows of ``fw`` (2 JCHUNK + 1, paths) for the chunk of steps from step n of a
+    call: the forces at its half steps 2n + jj (every ``stride``-th).  Row 0, the last
+    half step of the chunk before, is copied from that chunk's last row (the same value:
+    it depends on j alone), so each half step is summed once; only the call's first chunk
+    computes it."""
+    n_half = 2 * min(JCHUNK, n_steps - n) + 1
+    first = 0
+    if n > 0:
+        fw[0, :] = fw[2 * JCHUNK, :]
+        first = stride
+    _wave_forces(table, 2 * n, first, n_half, stride, cs, sn, ca, cb, fw)
 
 
 @njit(cache=True, inline="always")
@@ -433,9 +562,8 @@ def _make_barge(scheme: int, kind: int, parallel: bool):
                         sa[b] = scale * normal_draw(streams[lo + b], k0 + n)
                 jj = 2 * (n % JCHUNK)  # this step's half steps in the chunk of forces
                 if jons and jj == 0:
-                    n_half = 2 * min(JCHUNK, n_steps - n) + 1
-                    _wave_forces(table, 2 * n, n_half, 1 if SCHEME == RK4 else 2, cs, sn, ca,
-                                 cb, fw)
+                    _wave_chunk(table, n, n_steps, 1 if SCHEME == RK4 else 2, cs, sn, ca, cb,
+                                fw)
                 for b in range(nb):
                     x, v, w1, w2 = xa[b], va[b], w1a[b], w2a[b]
                     s, uT = sa[b], ua[b]
@@ -576,9 +704,8 @@ def _make_crane(scheme: int, kind: int, parallel: bool):
                         noise[b] = scale * normal_draw(streams[lo + b], k0 + n)
                 jj = 2 * (n % JCHUNK)  # this step's half steps in the chunk of forces
                 if jons and jj == 0:
-                    n_half = 2 * min(JCHUNK, n_steps - n) + 1
-                    _wave_forces(table, 2 * n, n_half, 1 if SCHEME == RK4 else 2, cs, sn, cfa,
-                                 cfb, fw)
+                    _wave_chunk(table, n, n_steps, 1 if SCHEME == RK4 else 2, cs, sn, cfa, cfb,
+                                fw)
                 g0, g1, g2 = table[2 * n], table[2 * n + 1], table[2 * n + 2]
                 fj = jj if jons else 0
                 f0 = fw[fj] if jons else noise

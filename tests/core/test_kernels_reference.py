@@ -159,7 +159,7 @@ def test_jonswap_product_form_matches_cosines_over_long_times() -> None:
         cs, sn = _jonswap_basis(0.0, k0, sim.dt, 401, jfreq)
         ca, cb = _jonswap_coeffs(phases, jamp, 0, n)
         out = np.empty((401, n))
-        _wave_forces(table, 0, 401, 1, cs, sn, ca, cb, out)
+        _wave_forces(table, 0, 0, 401, 1, cs, sn, ca, cb, out)
         t = (k0 + 0.5 * np.arange(401)) * sim.dt
         exact = (jamp * np.cos(jfreq * t[:, None, None] + phases[None])).sum(axis=2)
         worst = max(worst, np.abs(out - exact).max())
