@@ -56,7 +56,13 @@ The JONSWAP sea.  sum_k a_k cos(omega_k t + phi_ik) is evaluated as
 sum_k [a_k cos(phi_ik)] cos(omega_k t) - [a_k sin(phi_ik)] sin(omega_k t): the cosines
 and sines of omega_k t are shared by all paths and tabulated once per call at the half
 steps (each from its global step index, so a run cut into calls in time gives bitwise
-the same forces as one call), the per-path coefficients once per block and call.  A path
+the same forces as one call).  The per-path coefficients a_k cos(phi_ik), a_k sin(phi_ik)
+come in the layout the sum reads, per block of paths and harmonic-major
+(:func:`jonswap_coefficients`: (blocks, 2, K, block), block = :data:`BLOCK` for the
+barge and :data:`CBLOCK` for the crane), which the simulator keeps between calls and
+updates for the paths whose phases changed: a call reads each block's planes in place,
+without computing or copying them (given phases (N, K) instead, a call computes its
+blocks' coefficients from them, the same values).  A path
 then costs two fused multiply-adds per harmonic per evaluation instead of a cosine, and
 nothing is propagated from step to step, so no error accumulates (a rotating phasor
 would drift and need renormalisation).  The sum runs in harmonic order, in groups of
@@ -81,7 +87,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import get_parallel_chunksize, njit, prange, set_parallel_chunksize
+from numba import get_parallel_chunksize, njit, prange, set_parallel_chunksize, types
+from numba.extending import overload
 
 from . import models, rng
 from .models import barge_accel, crane_accel_sc
@@ -96,10 +103,12 @@ __all__ = [
     "RK4",
     "W_SIZE",
     "BLOCK",
+    "CBLOCK",
     "advance_barge",
     "advance_crane",
     "kernel",
     "jonswap_coefficients",
+    "jonswap_force",
 ]
 
 EM, HEUN, RK4 = 0, 1, 2
@@ -204,14 +213,11 @@ def _jonswap_basis(t_start, k0, dt, n_half, jfreq):
 
 @njit(cache=True, inline="always")
 def _jonswap_coeffs(phases, jamp, lo, nb):
-    # a_k cos(phi_ik) and a_k sin(phi_ik) of the paths lo .. lo + nb - 1, harmonic-major;
-    # ``phases`` holds the phases (N, K) or these coefficients already (N, 2K)
+    # a_k cos(phi_ik) and a_k sin(phi_ik) of the paths lo .. lo + nb - 1 from their phases
+    # (N, K), harmonic-major (K, nb)
     nh = jamp.shape[0]
     ca = np.empty((nh, nb))
     cb = np.empty((nh, nb))
-    if phases.shape[1] == 2 * nh:
-        _transpose_coeffs(phases, nh, lo, nb, ca, cb)
-        return ca, cb
     for k in range(nh):
         for b in range(nb):
             ph = phases[lo + b, k]
@@ -220,59 +226,91 @@ def _jonswap_coeffs(phases, jamp, lo, nb):
     return ca, cb
 
 
-@njit(cache=True, inline="always")
-def _transpose_coeffs(coef, nh, lo, nb, ca, cb):
-    # ca[k, b], cb[k, b] = coef[lo + b, k], coef[lo + b, nh + k] in blocks of 8 paths x 8
-    # harmonics: each row of ``coef`` read 64 bytes at a time, each line of ``ca``/``cb``
-    # written whole.  Alone (25000 paths, 64 harmonics) it ran at the speed of a plain
-    # copy of ``coef``, 2.1 ms against 4.8 ms for the plain transpose (a read at a stride
-    # of 2K doubles per value); in the barge RK4 JONSWAP kernel it saves about 3 % of a
-    # 128-step call (issue 16).
-    nb8 = nb - nb % 8
-    nh8 = nh - nh % 8
-    for b0 in range(0, nb8, 8):
-        for k0 in range(0, nh8, 8):
-            for kk in range(8):
-                for bb in range(8):
-                    ca[k0 + kk, b0 + bb] = coef[lo + b0 + bb, k0 + kk]
-            for kk in range(8):
-                for bb in range(8):
-                    cb[k0 + kk, b0 + bb] = coef[lo + b0 + bb, nh + k0 + kk]
-        for k in range(nh8, nh):
-            for bb in range(8):
-                ca[k, b0 + bb] = coef[lo + b0 + bb, k]
-                cb[k, b0 + bb] = coef[lo + b0 + bb, nh + k]
-    for k in range(nh):
-        for b in range(nb8, nb):
-            ca[k, b], cb[k, b] = coef[lo + b, k], coef[lo + b, nh + k]
+def _block_coeffs(phases, jamp, blk, lo, nb):
+    """(ca, cb) of block ``blk`` (paths lo .. lo + nb - 1): views of the block layout
+    (:func:`jonswap_coefficients`) or, from phases (N, K), computed here."""
+    raise NotImplementedError("a numba overload only")
+
+
+@overload(_block_coeffs, inline="always")
+def _block_coeffs_impl(phases, jamp, blk, lo, nb):
+    if isinstance(phases, types.Array) and phases.ndim == 4:
+        def from_layout(phases, jamp, blk, lo, nb):
+            return phases[blk, 0], phases[blk, 1]
+        return from_layout
+
+    def from_phases(phases, jamp, blk, lo, nb):
+        return _jonswap_coeffs(phases, jamp, lo, nb)
+    return from_phases
 
 
 @njit(cache=True)
 def _coefficients(phases, jamp, rows, out):
+    # the rows' coefficients into the block layout out (n_blocks, 2, K, block)
     nh = jamp.shape[0]
+    width = out.shape[3]
     for i in rows:
+        c, b = i // width, i % width
         for k in range(nh):
             ph = phases[i, k]
-            out[i, k] = jamp[k] * np.cos(ph)
-            out[i, nh + k] = jamp[k] * np.sin(ph)
+            out[c, 0, k, b] = jamp[k] * np.cos(ph)
+            out[c, 1, k, b] = jamp[k] * np.sin(ph)
 
 
-def jonswap_coefficients(phases: np.ndarray, jamp: np.ndarray,
+def _aligned_zeros(shape: tuple[int, ...], align: int = 64) -> np.ndarray:
+    # zeros whose first element sits on an ``align``-byte boundary: NumPy's large arrays
+    # start 16 bytes past a page, so every 512-bit load of the JONSWAP tiles would straddle
+    # two cache lines (measured: barge RK4 JONSWAP 16.1 ns per path-step against 14.2 ns
+    # with the aligned per-call copy it replaced, one thread)
+    n = int(np.prod(shape))
+    buf = np.zeros(n + align // 8)
+    first = (-buf.ctypes.data % align) // 8
+    return buf[first:first + n].reshape(shape)
+
+
+def jonswap_coefficients(phases: np.ndarray, jamp: np.ndarray, block: int = BLOCK,
                          out: np.ndarray | None = None,
                          rows: np.ndarray | None = None) -> np.ndarray:
-    """(N, 2K) coefficients [a_k cos(phi_ik), a_k sin(phi_ik)] of JONSWAP phases (N, K).
+    """The JONSWAP coefficients of phases (N, K) in the layout the kernels read.
 
-    The kernels accept them in place of the phases (bitwise the same results, computed
-    by the same code), which saves 2K cosines and sines per path and call.  ``rows``
-    restricts the update of ``out`` to those paths.
+    Returns (or updates) ``out`` of shape (ceil(N / block), 2, K, block): ``out[c, 0, k, b]``
+    = a_k cos(phi_ik) and ``out[c, 1, k, b]`` = a_k sin(phi_ik) of path i = c block + b,
+    zero beyond the last path, allocated on a 64-byte boundary (the kernels' vector loads
+    then never straddle cache lines).  ``block`` is the kernel's block of paths: :data:`BLOCK`
+    for :func:`advance_barge`, :data:`CBLOCK` for :func:`advance_crane`.  Each block's
+    (K, block) planes are what the kernel's JONSWAP sum reads, harmonic-major, so a call
+    neither computes nor copies them; the kernels accept them in place of the phases
+    (bitwise the same results: the same expression, and the same values go into the same
+    sums).  ``rows`` restricts the update of ``out`` to those paths (an environment resets
+    a few at a time).
     """
+    phases = np.asarray(phases, dtype=np.float64)
+    if phases.ndim != 2 or phases.shape[1] != jamp.shape[0]:
+        raise ValueError(f"phases must have shape (N, {jamp.shape[0]}), got {phases.shape}")
+    if isinstance(block, bool) or not isinstance(block, (int, np.integer)) or block < 1:
+        raise ValueError(f"block must be a positive integer, got {block!r}")
     n = phases.shape[0]
+    shape = (-(-n // block), 2, jamp.shape[0], block)
     if out is None:
-        out = np.empty((n, 2 * jamp.shape[0]))
+        out = _aligned_zeros(shape)
+    elif out.shape != shape or out.dtype != np.float64 or not out.flags.c_contiguous:
+        raise ValueError(f"out must be a C-contiguous float64 array of shape {shape}, got "
+                         f"{out.dtype} {out.shape}")
     if rows is None:
         rows = np.arange(n)
     _coefficients(phases, jamp, np.asarray(rows, dtype=np.int64), out)
     return out
+
+
+def _check_layout(phases: np.ndarray, n: int, n_harmonics: int, block: int) -> None:
+    # the JONSWAP input of advance_barge / advance_crane: phases (N, K) or the block layout
+    if phases.ndim == 2 and phases.shape[0] >= n and phases.shape[1] == n_harmonics:
+        return
+    if phases.ndim == 4 and phases.shape == (-(-n // block), 2, n_harmonics, block):
+        return
+    raise ValueError(f"phases must be the JONSWAP phases ({n}, {n_harmonics}) or their "
+                     f"coefficients ({-(-n // block)}, 2, {n_harmonics}, {block}) "
+                     f"(jonswap_coefficients with block={block}), got shape {phases.shape}")
 
 
 #: Steps per chunk of tabulated JONSWAP forces (a chunk's table is (2 JCHUNK + 1) x BLOCK).
@@ -440,6 +478,28 @@ def _group_size(n_harmonics):
 
 
 @njit(cache=True, inline="always")
+def jonswap_force(t, cs, sn, j, ca, cb, b):
+    """The JONSWAP wave force of path (column) ``b`` at half step ``j``, plus ``t``.
+
+    t + sum_k ca[k, b] cs[j, k] - cb[k, b] sn[j, k], summed as every kernel sums it (the
+    register tiles of :func:`_make_tile` lane by lane): in harmonic order, in groups of
+    :func:`_group_size` harmonics, within a group p = fma(a_k, c, p), p = fma(-b_k, s, p)
+    from p = 0 (:func:`_make_fma`), o = o + p from o = 0, then t + o.  The remainder loop
+    of :func:`_wave_forces` and the rare-event given-noise integrators
+    (``analysis/rare/kernels.py``) call it, so their forces are bitwise the kernels'.
+    """
+    nh = ca.shape[0]
+    group = _group_size(nh)
+    o = 0.0
+    for k0 in range(0, nh, group):
+        p = 0.0
+        for k in range(k0, min(k0 + group, nh)):
+            p = _fma(-cb[k, b], sn[j, k], _fma(ca[k, b], cs[j, k], p))
+        o += p
+    return t + o
+
+
+@njit(cache=True, inline="always")
 def _wave_forces(table, j0, first, n_half, stride, cs, sn, ca, cb, out):
     """JONSWAP wave forces out[jj, b] at the half steps j0 + jj (first <= jj < n_half,
     every ``stride``-th) of the paths b of a block: table[j] + sum_k ca[k] cos - cb[k] sin.
@@ -451,7 +511,7 @@ def _wave_forces(table, j0, first, n_half, stride, cs, sn, ca, cb, out):
     whatever the chunking of the steps or the blocking of the paths.  The paths in whole
     tiles of :data:`TILE_PATHS` go through the register tiles of :func:`_make_tile`
     (:data:`TILE_ROWS` half steps at a time, then one at a time); the last
-    ``nb % TILE_PATHS`` paths through the plain loop below, the same arithmetic.
+    ``nb % TILE_PATHS`` paths through :func:`jonswap_force`, the same arithmetic.
     Measured on this machine (one thread, 64 harmonics, 256 paths): 3.9 ns per
     path-evaluation, against 5.0 ns for the unfused form of the same tiles (issue 16).
     """
@@ -471,25 +531,10 @@ def _wave_forces(table, j0, first, n_half, stride, cs, sn, ca, cb, out):
         r += 1
     if n_tiled == nb:
         return
-    part = np.empty(nb)
     for jj in range(first, n_half, stride):
         j = j0 + jj
-        o = out[jj]
         for b in range(n_tiled, nb):
-            o[b] = 0.0
-        for k0 in range(0, nh, group):
-            for b in range(n_tiled, nb):
-                part[b] = 0.0
-            for k in range(k0, min(k0 + group, nh)):
-                c, s = cs[j, k], sn[j, k]
-                ak, bk = ca[k], cb[k]
-                for b in range(n_tiled, nb):
-                    part[b] = _fma(-bk[b], s, _fma(ak[b], c, part[b]))
-            for b in range(n_tiled, nb):
-                o[b] += part[b]
-        t = table[j]
-        for b in range(n_tiled, nb):
-            o[b] = t + o[b]
+            out[jj, b] = jonswap_force(table[j], cs, sn, j, ca, cb, b)
 
 
 @njit(cache=True, inline="always")
@@ -555,7 +600,7 @@ def _make_barge(scheme: int, kind: int, parallel: bool):
                 if track:
                     mxa[b], mva[b] = maxabs[i, 0], maxabs[i, 1]
                 ua[b] = u[np.int64(i) * u_stride, 0]
-            ca, cb = _jonswap_coeffs(phases, jamp, lo, nb if jons else 0)
+            ca, cb = _block_coeffs(phases, jamp, blk, lo, nb if jons else 0)
             for n in range(n_steps):
                 if stoch:
                     for b in range(nb):
@@ -696,7 +741,7 @@ def _make_crane(scheme: int, kind: int, parallel: bool):
                     st[4, b], st[5, b] = z[i, 4], z[i, 5]
                 iu = np.int64(i) * u_stride
                 ue[0, b], ue[1, b] = u[iu, 0], u[iu, 1]
-            cfa, cfb = _jonswap_coeffs(phases, jamp, lo, nb if jons else 0)
+            cfa, cfb = _block_coeffs(phases, jamp, blk, lo, nb if jons else 0)
             noise = ue[2]
             for n in range(n_steps):
                 if stoch:
@@ -834,6 +879,8 @@ def advance_barge(z, t_start, k0, n_steps, dt, p, w, scheme, streams, u, jfreq, 
     fn = _BUILT.get((0, scheme, _KINDS[noise], par))
     if fn is None:
         fn = kernel(0, scheme, noise, par)
+    if noise == NOISE_JONSWAP:
+        _check_layout(phases, z.shape[0], jamp.shape[0], BLOCK)
     if noise == NOISE_JONSWAP and n_steps > _JONSWAP_CALL:
         return _in_pieces(fn, par, z, t_start, k0, n_steps, dt, p, w, streams, u, jfreq, jamp,
                           phases, maxabs, bad)
@@ -852,6 +899,8 @@ def advance_crane(z, t_start, k0, n_steps, dt, p, w, scheme, streams, u, jfreq, 
     fn = _BUILT.get((1, scheme, _KINDS[noise], par))
     if fn is None:
         fn = kernel(1, scheme, noise, par)
+    if noise == NOISE_JONSWAP:
+        _check_layout(phases, z.shape[0], jamp.shape[0], CBLOCK)
     if noise == NOISE_JONSWAP and n_steps > _JONSWAP_CALL:
         return _in_pieces(fn, par, z, t_start, k0, n_steps, dt, p, w, streams, u, jfreq, jamp,
                           phases, maxabs, bad)

@@ -27,6 +27,8 @@ import numpy as np
 
 from .forcing import NOISE_CODES, WaveForcing
 from .integrators import (
+    BLOCK,
+    CBLOCK,
     SCHEMES,
     W_A,
     W_EPS,
@@ -418,20 +420,23 @@ class Simulator:
         )
 
     def _coefficients(self, phases: np.ndarray) -> np.ndarray:
-        """The kernels' JONSWAP coefficients of ``phases`` (N, K), updated only for the
-        rows that changed since the last call (an environment resets a few paths at a
-        time); anything else is passed through."""
-        if not self._jonswap or phases.shape[1] != self._jamp.shape[0]:
+        """The kernels' JONSWAP coefficients of ``phases`` (N, K) in their block layout
+        (:func:`offshore_gym.integrators.jonswap_coefficients`, blocks of the model's
+        kernel), kept between calls and updated only for the rows that changed since the
+        last call (an environment resets a few paths at a time); anything else is passed
+        through."""
+        if not self._jonswap or phases.ndim != 2 or phases.shape[1] != self._jamp.shape[0]:
             return phases
         cache = self._phase_cache
         if cache is None or cache[0].shape != phases.shape:
-            coef = jonswap_coefficients(phases, self._jamp)
+            block = CBLOCK if self.n_mech == 4 else BLOCK
+            coef = jonswap_coefficients(phases, self._jamp, block)
             self._phase_cache = (phases.copy(), coef)
             return coef
         old, coef = cache
         rows = np.flatnonzero((old != phases).any(axis=1))
         if rows.size:
-            jonswap_coefficients(phases, self._jamp, out=coef, rows=rows)
+            jonswap_coefficients(phases, self._jamp, coef.shape[3], out=coef, rows=rows)
             old[rows] = phases[rows]
         return coef
 

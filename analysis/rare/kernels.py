@@ -39,6 +39,7 @@ from offshore_gym.integrators import (
     W_MEAN,
     W_NOISE,
     W_OMEGA,
+    jonswap_force,
 )
 from offshore_gym.models import barge_accel, crane_accel
 from offshore_gym.parallel import keyed_njit
@@ -88,12 +89,11 @@ def _tables(key):
 
 @njit(cache=True, inline="always")
 def _force(table, cs, sn, ca, cb, j, jons):
+    # the JONSWAP sum of the simulator's kernels (grouped fused multiply-adds): the same
+    # routine, so the forces are bitwise theirs; ca, cb (K, 1) hold the path's coefficients
     if not jons:
         return table[j]
-    acc = 0.0
-    for k in range(ca.shape[0]):
-        acc += ca[k] * cs[j, k] - cb[k] * sn[j, k]
-    return table[j] + acc
+    return jonswap_force(table[j], cs, sn, j, ca, cb, 0)
 
 
 @njit(cache=True, inline="always")
@@ -134,7 +134,7 @@ def advance_given(key):
         ny = z.shape[1]
         table, cs, sn = _tables(t_start, k0, dt, n_steps, w, jfreq, jons)
         nh = jfreq.shape[0] if jons else 0
-        ca, cb = np.empty(nh), np.empty(nh)
+        ca, cb = np.empty((nh, 1)), np.empty((nh, 1))
         y, tmp = np.empty(ny), np.empty(ny)
         k1, k2, k3, k4 = np.empty(ny), np.empty(ny), np.empty(ny), np.empty(ny)
         h, hh = dt, 0.5 * dt
@@ -144,8 +144,8 @@ def advance_given(key):
             iu = i if u.shape[0] > 1 else 0
             ut, ul = u[iu, 0], u[iu, 1]
             for k in range(nh):
-                ca[k] = jamp[k] * np.cos(phases[i, k])
-                cb[k] = jamp[k] * np.sin(phases[i, k])
+                ca[k, 0] = jamp[k] * np.cos(phases[i, k])
+                cb[k, 0] = jamp[k] * np.sin(phases[i, k])
             for n in range(n_steps):
                 s = scale * normals[i, n] if stoch else 0.0
                 f0 = _force(table, cs, sn, ca, cb, 2 * n, jons)

@@ -22,6 +22,7 @@ from offshore_gym import BargeParams, CraneParams, Simulator, WaveForcing
 from offshore_gym.forcing import froude_krylov, jonswap_spectrum
 from offshore_gym.integrators import (
     BLOCK,
+    CBLOCK,
     JGROUPS,
     TILE_PATHS,
     TILE_ROWS,
@@ -261,7 +262,8 @@ def test_jonswap_bits_do_not_depend_on_calls_chunks_blocks_or_tiles(model, schem
     """One call of 75 steps (three chunks of forces) against the same run cut into calls
     of 7, 1, 0, 33 and 34 steps (chunks starting at other steps, the carried row crossing
     calls), the parallel build on every thread, and the paths run in three separate groups
-    (paths that were in a register tile land in the plain remainder loop and back)."""
+    (paths that were in a register tile land in the plain remainder loop and back), each
+    with the coefficients in the block layout of its own paths."""
     params = CraneParams() if model == "crane" else BargeParams()
     forcing = WaveForcing(noise="jonswap", hs=2.5, tp=9.0, n_harmonics=19)
     sim = Simulator(params, forcing, scheme=scheme, dt=0.05)
@@ -270,8 +272,8 @@ def test_jonswap_bits_do_not_depend_on_calls_chunks_blocks_or_tiles(model, schem
     z0 = rng.normal(size=(n, sim.n_states)) * 0.5
     streams = path_streams(np.uint64(21), 0, n)
     u = np.ascontiguousarray(rng.normal(size=(n, 2)) * 1e4)
-    coef = jonswap_coefficients(np.ascontiguousarray(sim.phases(np.uint64(21), 0, n)),
-                                sim._jamp)
+    phases = np.ascontiguousarray(sim.phases(np.uint64(21), 0, n))
+    block = CBLOCK if model == "crane" else BLOCK
 
     def run(rows, calls, parallel=False):
         z = z0[rows].copy()
@@ -279,7 +281,8 @@ def test_jonswap_bits_do_not_depend_on_calls_chunks_blocks_or_tiles(model, schem
         k = 3
         for m in calls:
             _jonswap_run(model, scheme, z, k, m, streams[rows], u[rows],
-                         np.ascontiguousarray(coef[rows]), mx, sim, parallel)
+                         jonswap_coefficients(phases[rows], sim._jamp, block), mx, sim,
+                         parallel)
             k += m
         return z, mx
 

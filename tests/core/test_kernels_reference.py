@@ -181,16 +181,28 @@ def test_long_jonswap_calls_run_in_pieces_with_the_same_bits(monkeypatch) -> Non
 
 @pytest.mark.parametrize("model", MODELS)
 def test_jonswap_coefficients_in_place_of_phases_give_the_same_bits(model) -> None:
-    from offshore_gym.integrators import jonswap_coefficients
+    from offshore_gym.integrators import CBLOCK, jonswap_coefficients
 
     sim, z, streams, u, phases = _case(model, "jonswap", "heun", seed=8)
     m = 1 if model == "crane" else 0
+    block = CBLOCK if model == "crane" else BLOCK
     fn = kernel(m, sim.scheme.code, sim._w[6], False)
-    coef = jonswap_coefficients(phases, sim._jamp)
-    assert coef.shape == (N_PATHS, 2 * sim._jamp.shape[0])
+    coef = jonswap_coefficients(phases, sim._jamp, block)
+    nh = sim._jamp.shape[0]
+    assert coef.shape == (-(-N_PATHS // block), 2, nh, block)
+    # the layout: path i = c block + b at [c, :, k, b], a_k cos and sin of its phase, 0 after
+    flat = coef.transpose(0, 3, 1, 2).reshape(-1, 2, nh)
+    np.testing.assert_allclose(flat[:N_PATHS, 0], sim._jamp * np.cos(phases), rtol=1e-15,
+                               atol=1e-15 * sim._jamp.max())
+    np.testing.assert_allclose(flat[:N_PATHS, 1], sim._jamp * np.sin(phases), rtol=1e-15,
+                               atol=1e-15 * sim._jamp.max())
+    assert not flat[N_PATHS:].any()
     a, _, _ = _run(fn, sim, z, streams, u, phases, True)
     b, _, _ = _run(fn, sim, z, streams, u, coef, True)
     assert np.array_equal(a, b)
+    with pytest.raises(ValueError, match="phases must be"):
+        (advance_crane if model == "crane" else advance_barge)(*_args(
+            sim, z.copy(), 0, 4, streams, u, coef[:, :, 1:], np.zeros((0, sim.n_mech))))
     # Simulator.advance keeps the coefficients of unchanged rows and redoes changed ones
     zz = [z.copy(), z.copy()]
     ph = phases.copy()
@@ -199,8 +211,8 @@ def test_jonswap_coefficients_in_place_of_phases_give_the_same_bits(model) -> No
         if step0:
             ph[[3, 100]] = np.random.default_rng(0).uniform(0, 6.28, (2, ph.shape[1]))
         sim.advance(zz[0], step0=step0, n_steps=4, streams=streams, u=u, phases=ph, bad=bad)
-        args = list(_args(sim, zz[1], step0, 4, streams, u, jonswap_coefficients(ph, sim._jamp),
-                          np.zeros((0, sim.n_mech))))
+        args = list(_args(sim, zz[1], step0, 4, streams, u,
+                          jonswap_coefficients(ph, sim._jamp, block), np.zeros((0, sim.n_mech))))
         del args[7]
         args[1] = 0.0
         fn(*args)

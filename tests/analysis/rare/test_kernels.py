@@ -16,13 +16,17 @@ CASES = [
     (BargeParams(), WaveForcing(sigma=0.01, noise="filtered"), "rk4"),
     (CraneParams(), WaveForcing(sigma=0.01, noise="filtered"), "heun"),
     (CraneParams(), WaveForcing(noise="jonswap", hs=2.0, tp=9.0, n_harmonics=8), "rk4"),
+    (BargeParams(), WaveForcing(noise="jonswap", hs=2.0, tp=9.0, n_harmonics=19), "heun"),
+    (BargeParams(), WaveForcing(noise="jonswap", hs=2.0, tp=9.0, n_harmonics=19), "rk4"),
+    (CraneParams(), WaveForcing(noise="jonswap", hs=2.0, tp=9.0, n_harmonics=19), "heun"),
 ]
 
 
 @pytest.mark.parametrize(("params", "forcing", "scheme"), CASES)
 def test_given_noise_reproduces_simulator_run(params, forcing, scheme):
     prob = SeaProblem(params, forcing, horizon=4 * forcing.wave_period, scheme=scheme)
-    n, steps, seed = 7, prob.n_control * prob.n_sub, 11
+    # JONSWAP: 40 paths, so the simulator sums most of them in its register tiles
+    n, steps, seed = (40 if forcing.noise == "jonswap" else 7), prob.n_control * prob.n_sub, 11
     key = key_from_seed(seed)
     ref = prob.sim.run(prob.z0[: prob.spec.n_state], n_paths=n, n_steps=steps, seed=seed,
                        record=False).final
@@ -32,10 +36,8 @@ def test_given_noise_reproduces_simulator_run(params, forcing, scheme):
     for k in range(prob.n_control):
         prob.advance_given(z, k, np.ascontiguousarray(u[:, k * prob.n_sub:(k + 1) * prob.n_sub]),
                            phases)
-    if forcing.noise == "jonswap":  # the simulator may sum the harmonics in another order
-        np.testing.assert_allclose(z, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
-    else:
-        np.testing.assert_array_equal(z, ref)
+    # the JONSWAP sea too: both sum it by offshore_gym.integrators.jonswap_force
+    np.testing.assert_array_equal(z, ref)
 
 
 def test_stream_and_given_paths_agree_with_a_policy():
