@@ -161,10 +161,13 @@ def bench_kernels(quick: bool, repeats: int, jonswap_only: bool = False) -> list
     for model in ("barge", "crane"):
         for scheme in () if jonswap_only else ("euler_maruyama", "heun", "rk4"):
             c = Case(model, scheme, "white", n, steps)
-            new, old = c.new(), c.old()
-            r_new, r_old = c.rate(new, repeats), c.rate(old, repeats)
+            # new and old interleaved (best_times): a core the shared machine loses for a
+            # few seconds then slows both, not only the one timed during the pause
+            work = n * steps
+            t_new, t_old = best_times((c.new(), c.old()), repeats)
             with threads(1):
-                r_new1, r_old1 = c.rate(new, repeats), c.rate(old, repeats)
+                t_new1, t_old1 = best_times((c.new(), c.old()), repeats)
+            r_new, r_old, r_new1, r_old1 = (work / t for t in (t_new, t_old, t_new1, t_old1))
             rows.append({"model": model, "scheme": scheme, "noise": "white", "new": r_new,
                          "old": r_old, "ratio_old": r_new / r_old, "new_1_thread": r_new1,
                          "old_1_thread": r_old1, "ratio_old_1_thread": r_new1 / r_old1})
