@@ -419,12 +419,11 @@ def _check_hyperparams(hp: dict[str, Any]) -> None:
 
 def resolve_hyperparams(env_id: str, overrides: dict[str, Any] | None = None,
                         path: str | os.PathLike | None = None, *,
-                        pop: tuple[str, ...] = ()) -> dict[str, Any]:
+                        ignore: tuple[str, ...] = ()) -> dict[str, Any]:
     """The hyperparameters of ``env_id`` from the file, updated by ``overrides``.
 
-    ``pop`` names keys of the file's entry that are not PPO keywords (e.g. ``risk_shaping``,
-    read by the caller): they are removed before the checks and returned under
-    ``"_popped"`` as a dict.
+    ``ignore`` names keys of the file's entry that are not PPO keywords (e.g.
+    ``risk_shaping``, which the caller reads itself): they are dropped before the checks.
 
     Raises
     ------
@@ -434,7 +433,8 @@ def resolve_hyperparams(env_id: str, overrides: dict[str, Any] | None = None,
         For an unknown key in the file.
     """
     hp = load_hyperparams(env_id, path)
-    popped = {k: hp.pop(k) for k in pop if k in hp}
+    for k in ignore:
+        hp.pop(k, None)
     if overrides:
         unknown = set(overrides) - set(_META_KEYS) - set(_PPO_KEYS)
         if unknown:
@@ -446,8 +446,6 @@ def resolve_hyperparams(env_id: str, overrides: dict[str, Any] | None = None,
                          "file")
     _check_env_wrapper(hp.get("env_wrapper"))
     _check_hyperparams(hp)
-    if pop:
-        hp["_popped"] = popped
     return hp
 
 

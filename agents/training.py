@@ -386,9 +386,11 @@ def algo_hyperparams(algo: str, env_id: str, overrides: Mapping[str, Any] | None
     overrides = dict(overrides or {})
     spec = overrides.pop("risk_shaping", None)
     if algo == "ppo":
-        # the shaping key is not a PPO keyword: popped before resolve_hyperparams' checks
-        hp = resolve_hyperparams(env_id, overrides or None, file, pop=("risk_shaping",))
-        file_spec = hp.pop("_popped").get("risk_shaping")
+        # the shaping key is not a PPO keyword: dropped before resolve_hyperparams' checks
+        from agents.ppo import load_hyperparams
+
+        file_spec = load_hyperparams(env_id, file).get("risk_shaping")
+        hp = resolve_hyperparams(env_id, overrides or None, file, ignore=("risk_shaping",))
         spec = file_spec if spec is None else spec
         _policy_kwargs(hp.get("policy_kwargs"))  # the whitelist, before anything is built
         return _with_shaping(hp, spec, algo, env_id)
