@@ -30,6 +30,24 @@ Two constraints (``constraint``):
   the empirical beta-quantile of the last ``window`` episodes' Z (the minimizer of the
   R-U form), and J_c to the empirical CVaR of those episodes.
 
+Extra rate constraints, each with its own multiplier and dual ascent (Safety Gym's
+PPO-Lagrangian keeps one multiplier per cost), may be added to any of those (the
+``extra`` mapping of :class:`CostPenaltyVecEnv`; ``force_budget`` / ``surge_budget`` of
+:class:`PPOLagrangian`):
+
+* ``"force"``: mean over the scored steps of (u_T / F_b)^2 <= 1, u_T the applied thruster
+  force (``info["forces"][0]``) and F_b = ``force_budget`` in kN: the RMS thruster force
+  over the scored window at most F_b (a rate constraint on the mean squared force,
+  written in units of the budget so that J - 1 is dimensionless).
+* ``"surge"``: mean over the scored steps of ((X - X_eq) / X_b)^2 <= 1, X from
+  ``info["state"][0]``, X_eq the env's ``x_eq`` and X_b = ``surge_budget`` in m: the RMS
+  surge offset at most X_b.
+
+With multipliers lambda_i the reward seen by PPO is r' = (r - sum_i lambda_i c_i) / (1 +
+sum_i lambda_i); each lambda_i <- max(0, lambda_i + eta_i (J_i - 1)) once per rollout,
+J_i measured over that rollout's scored steps.  Without extra constraints the arithmetic
+is the single-constraint one, bit for bit.
+
 Where Ray et al. fit a separate cost critic and combine advantages (A_r - lambda A_c) /
 (1 + lambda), this subclass folds the cost into the reward seen by PPO,
 r' = (r - lambda c) / (1 + lambda) (the same Lagrangian, one critic; the 1 / (1 + lambda)
@@ -50,11 +68,13 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from offshore_gym.validators import check_choice, check_int, check_real
 
-__all__ = ["CONSTRAINTS", "CostPenaltyVecEnv", "PPOLagrangian", "check_budget",
-           "empirical_cvar"]
+__all__ = ["CONSTRAINTS", "EXTRA_CONSTRAINTS", "CostPenaltyVecEnv", "PPOLagrangian",
+           "check_budget", "check_extra", "empirical_cvar"]
 
 #: The constraint forms.
 CONSTRAINTS = ("episode", "rate", "cvar")
+#: The extra rate constraints (module docstring) and the unit of their budget.
+EXTRA_CONSTRAINTS = {"force": "kN", "surge": "m"}
 
 
 def check_budget(budget: Any) -> float:
@@ -65,6 +85,21 @@ def check_budget(budget: Any) -> float:
         raise ValueError(f"budget must be in (0, 1] (an exceedance probability, cost rate or "
                          f"CVaR in rad), got {budget!r}")
     return d
+
+
+def check_extra(extra: Any) -> dict[str, float]:
+    """The extra constraints ``{name: budget}`` (names of :data:`EXTRA_CONSTRAINTS`,
+    budgets > 0 in their unit) as a new dict, else TypeError / ValueError naming them."""
+    if extra is None:
+        return {}
+    if not isinstance(extra, dict):
+        raise TypeError(f"extra must be a dict {{name: budget}}, got {extra!r}")
+    out = {}
+    for name, budget in extra.items():
+        check_choice("extra constraint", name, tuple(EXTRA_CONSTRAINTS))
+        out[name] = check_real(f"{name}_budget ({EXTRA_CONSTRAINTS[name]})", budget, 0.0,
+                               low_open=True)
+    return out
 
 
 def empirical_cvar(z: Any, level: float) -> tuple[float, float]:
@@ -80,12 +115,26 @@ class CostPenaltyVecEnv(VecEnvWrapper):
 
     Keeps the statistics of the dual step: the rollout's per-step costs and the costs of
     finished episodes, and the seconds spent in the wrapped env (the env's share of the
-    training time).
+    training time).  ``extra`` ({name: budget}, :data:`EXTRA_CONSTRAINTS`) adds rate
+    constraints with multipliers ``extra_lam[name]``; the rollout's sums of their costs
+    and counts of scored steps are ``extra_sum`` / ``extra_n``.
     """
 
     def __init__(self, venv: VecEnv, constraint: str = "episode", window: int = 32,
-                 cost_start: int = 0, cvar_level: float = 0.9) -> None:
+                 cost_start: int = 0, cvar_level: float = 0.9,
+                 extra: dict[str, float] | None = None) -> None:
         super().__init__(venv)
+        self.extra = check_extra(extra)
+        self.extra_lam = dict.fromkeys(self.extra, 0.0)
+        self.extra_sum = dict.fromkeys(self.extra, 0.0)
+        self.extra_n = dict.fromkeys(self.extra, 0)
+        self._x_eq = None
+        if "surge" in self.extra:
+            x_eq = venv.get_attr("x_eq")[0]
+            if x_eq is None:
+                raise ValueError("the surge constraint needs the env's x_eq (get_attr('x_eq') "
+                                 "gave None)")
+            self._x_eq = float(x_eq)
         self.constraint = check_choice("constraint", constraint, CONSTRAINTS)
         self.cost_start = check_int("cost_start", cost_start, 0)
         self.cvar_level = check_real("cvar_level", cvar_level, 0.0, 1.0, high_open=True)
@@ -110,7 +159,8 @@ class CostPenaltyVecEnv(VecEnvWrapper):
         self.env_seconds += time.perf_counter() - t0
         raw = np.array([float(i.get("cost", 0.0)) for i in infos])
         self._steps += 1
-        raw = raw * (self._steps > self.cost_start)  # only the scored window counts
+        scored = self._steps > self.cost_start
+        raw = raw * scored  # only the scored window counts
         if self.constraint == "episode":
             cost = raw * ~self._seen
             self._seen |= raw > 0
@@ -124,14 +174,44 @@ class CostPenaltyVecEnv(VecEnvWrapper):
         else:
             cost = raw
         self.rollout_costs.extend(raw.tolist())
+        extra = self._extra_costs(infos, scored) if self.extra else None
         for j in np.flatnonzero(done):
             self.episodes.append(float(self._max[j]) if self.constraint == "cvar"
                                  else float(self._seen[j]))
             self._seen[j] = False
             self._steps[j] = 0
             self._max[j] = 0.0
-        shaped = (rew - self.lam * cost) / (1.0 + self.lam)
+        if extra is None:
+            shaped = (rew - self.lam * cost) / (1.0 + self.lam)
+        else:
+            penalty, weight = self.lam * cost, 1.0 + self.lam
+            for name, c in extra.items():
+                penalty = penalty + self.extra_lam[name] * c
+                weight += self.extra_lam[name]
+            shaped = (rew - penalty) / weight
         return obs, shaped.astype(np.float32), done, infos
+
+    def _extra_costs(self, infos: list[dict[str, Any]], scored: np.ndarray
+                     ) -> dict[str, np.ndarray]:
+        """Per-step costs of the extra constraints (0 outside the scored window), added to
+        the rollout's sums."""
+        out = {}
+        n = int(scored.sum())
+        for name, budget in self.extra.items():
+            if name == "force":
+                q = np.array([float(i["forces"][0]) for i in infos]) / (1e3 * budget)
+            else:
+                q = (np.array([float(i["state"][0]) for i in infos]) - self._x_eq) / budget
+            c = q * q * scored
+            self.extra_sum[name] += float(c.sum())
+            self.extra_n[name] += n
+            out[name] = c
+        return out
+
+    def measured_extra(self) -> dict[str, float | None]:
+        """J_i of each extra constraint over the rollout's scored steps (None without any)."""
+        return {k: self.extra_sum[k] / self.extra_n[k] if self.extra_n[k] else None
+                for k in self.extra}
 
     def measured_cost(self) -> float | None:
         """J_c of the constraint (None before any episode ends, for ``"episode"`` and
@@ -166,17 +246,32 @@ class PPOLagrangian(PPO):
         apart).
     cvar_level : float
         beta in [0, 1) of the ``"cvar"`` constraint (the budget is then in rad).
+    force_budget : float, optional
+        F_b > 0, kN: adds the ``"force"`` rate constraint RMS(u_T) over the scored window
+        <= F_b (module docstring).  Default none.
+    force_lr, force_lambda_init : float
+        eta >= 0 of its dual ascent (per rollout, on J - 1, dimensionless) and its lambda
+        at the start, >= 0.
+    surge_budget : float, optional
+        X_b > 0, m: adds the ``"surge"`` rate constraint RMS(X - X_eq) over the scored
+        window <= X_b.  Default none.
+    surge_lr, surge_lambda_init : float
+        As ``force_lr``, ``force_lambda_init``.
 
     Attributes
     ----------
     lagrangian_trace : list of dict
-        Per rollout: timesteps, measured J_c, lambda after the step.
+        Per rollout: timesteps, measured J_c, lambda after the step (and, per extra
+        constraint ``k``, ``cost_k`` and ``lambda_k``).
     """
 
     def __init__(self, policy: Any, env: Any, *, budget: float = 0.05,
                  constraint: str = "episode", lagrangian_lr: float = 5.0,
                  lagrangian_init: float = 1.0, cost_window: int = 32, cost_start: int = 0,
-                 cvar_level: float = 0.9, **kwargs: Any) -> None:
+                 cvar_level: float = 0.9, force_budget: float | None = None,
+                 force_lr: float = 1.0, force_lambda_init: float = 0.0,
+                 surge_budget: float | None = None, surge_lr: float = 1.0,
+                 surge_lambda_init: float = 0.0, **kwargs: Any) -> None:
         self.budget = check_budget(budget)
         self.constraint = check_choice("constraint", constraint, CONSTRAINTS)
         self.lagrangian_lr = check_real("lagrangian_lr", lagrangian_lr, 0.0)
@@ -184,6 +279,13 @@ class PPOLagrangian(PPO):
         self.cost_window = check_int("cost_window", cost_window, 1)
         self.cost_start = check_int("cost_start", cost_start, 0)
         self.cvar_level = check_real("cvar_level", cvar_level, 0.0, 1.0, high_open=True)
+        self.extra_budgets = check_extra({k: b for k, b in (("force", force_budget),
+                                                            ("surge", surge_budget))
+                                          if b is not None})
+        self.extra_lr = {"force": check_real("force_lr", force_lr, 0.0),
+                         "surge": check_real("surge_lr", surge_lr, 0.0)}
+        self.extra_init = {"force": check_real("force_lambda_init", force_lambda_init, 0.0),
+                           "surge": check_real("surge_lambda_init", surge_lambda_init, 0.0)}
         self.lagrangian_trace: list[dict[str, float]] = []
         super().__init__(policy, env, **kwargs)
         if self.env is not None:
@@ -192,10 +294,13 @@ class PPOLagrangian(PPO):
     def _cost_wrapped(self, venv: VecEnv) -> CostPenaltyVecEnv:
         if isinstance(venv, CostPenaltyVecEnv):
             return venv
+        extras = getattr(self, "extra_budgets", {})  # absent in models saved before them
         wrapped = CostPenaltyVecEnv(venv, self.constraint, self.cost_window, self.cost_start,
-                                    self.cvar_level)
-        wrapped.lam = self.lagrangian_trace[-1]["lambda"] if self.lagrangian_trace else \
-            self.lagrangian_init
+                                    self.cvar_level, extras or None)
+        last = self.lagrangian_trace[-1] if self.lagrangian_trace else None
+        wrapped.lam = last["lambda"] if last else self.lagrangian_init
+        for k in extras:
+            wrapped.extra_lam[k] = last[f"lambda_{k}"] if last else self.extra_init[k]
         return wrapped
 
     def set_env(self, env: Any, force_reset: bool = True) -> None:
@@ -214,16 +319,25 @@ class PPOLagrangian(PPO):
         return self.cost_env.lam
 
     def dual_step(self) -> None:
-        """lambda <- max(0, lambda + eta (J_c - d)) from the statistics of the last rollout."""
+        """lambda <- max(0, lambda + eta (J_c - d)) from the statistics of the last rollout,
+        and lambda_i <- max(0, lambda_i + eta_i (J_i - 1)) for each extra constraint."""
         env = self.cost_env
         jc = env.measured_cost()
         if jc is not None:
             env.lam = max(0.0, env.lam + self.lagrangian_lr * (jc - self.budget))
             if self.constraint == "cvar":
                 env.nu = empirical_cvar(env.episodes, self.cvar_level)[0]
-        self.lagrangian_trace.append({"timesteps": float(self.num_timesteps),
-                                      "cost": float("nan") if jc is None else jc,
-                                      "lambda": env.lam, "nu": env.nu})
+        row = {"timesteps": float(self.num_timesteps),
+               "cost": float("nan") if jc is None else jc, "lambda": env.lam, "nu": env.nu}
+        for k, j in env.measured_extra().items():
+            if j is not None:
+                env.extra_lam[k] = max(0.0, env.extra_lam[k] + self.extra_lr[k] * (j - 1.0))
+                self.logger.record(f"lagrangian/cost_{k}", j)
+            row[f"cost_{k}"] = float("nan") if j is None else j
+            row[f"lambda_{k}"] = env.extra_lam[k]
+            self.logger.record(f"lagrangian/lambda_{k}", env.extra_lam[k])
+            env.extra_sum[k], env.extra_n[k] = 0.0, 0
+        self.lagrangian_trace.append(row)
         self.logger.record("lagrangian/lambda", env.lam)
         if jc is not None:
             self.logger.record("lagrangian/cost", jc)

@@ -2,7 +2,9 @@
 
 ``agents/hyperparams/<algo>.yml`` holds, per env id, the PPO keys of ``agents/ppo.yml`` plus
 the learner's own (PPO-Lagrangian: ``budget``, ``constraint``, ``lagrangian_lr``,
-``lagrangian_init``, ``cost_window``, ``cost_start``, ``cvar_level``; the residual:
+``lagrangian_init``, ``cost_window``, ``cost_start``, ``cvar_level``, optionally the extra
+rate constraints ``force_budget``/``force_lr``/``force_lambda_init`` and
+``surge_budget``/``surge_lr``/``surge_lambda_init``; the residual:
 ``residual_scale``, ``residual_base``).  :func:`train_learner` is a thin call into
 :func:`agents.training.train_algorithm` -- the same trainer as ``offshore-gym train --algo
 <algo>`` (rl_zoo3's experiment manager on the native vector env, the observation scales as
@@ -31,15 +33,17 @@ __all__ = ["ALGOS", "HYPERPARAMS_DIR", "RESIDUAL_ALGOS", "learner_hyperparams", 
            "main", "train_learner"]
 
 HYPERPARAMS_DIR = Path(__file__).resolve().parents[1] / "hyperparams"
+#: PPOLagrangian's own keys (the extra rate constraints ``force_*`` / ``surge_*`` optional).
+_LAGRANGIAN_KEYS = ("budget", "constraint", "lagrangian_lr", "lagrangian_init", "cost_window",
+                    "cost_start", "cvar_level", "force_budget", "force_lr",
+                    "force_lambda_init", "surge_budget", "surge_lr", "surge_lambda_init")
 #: Learner name -> (dotted class, hyperparameter file, the learner's own keys).
 ALGOS: dict[str, tuple[str, str, tuple[str, ...]]] = {
     "ppo_lagrangian": ("agents.learners.lagrangian.PPOLagrangian", "ppo_lagrangian.yml",
-                       ("budget", "constraint", "lagrangian_lr", "lagrangian_init",
-                        "cost_window", "cost_start", "cvar_level")),
+                       _LAGRANGIAN_KEYS),
     "residual_ppo_lagrangian": ("agents.learners.lagrangian.PPOLagrangian",
                                 "residual_ppo_lagrangian.yml",
-                                ("budget", "constraint", "lagrangian_lr", "lagrangian_init",
-                                 "cost_window", "cost_start", "cvar_level")),
+                                _LAGRANGIAN_KEYS),
 }
 #: Learners acting through :class:`~agents.learners.residual.ResidualVecEnv` on the tuned
 #: LQR+ff, and their own keys (``residual_scale``: s of the correction; ``residual_base``:

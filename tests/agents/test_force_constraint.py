@@ -1,0 +1,186 @@
+"""PPO-Lagrangian's extra rate constraints (issue 12): the force and surge costs summed on a
+real rollout, the combined Lagrangian reward, the dual step's sign and projection, the
+single-constraint arithmetic unchanged bit for bit, and the named errors."""
+
+from __future__ import annotations
+
+import gymnasium
+import numpy as np
+import pytest
+from stable_baselines3.common.logger import configure
+from stable_baselines3.common.vec_env import VecEnv
+
+from agents.learners import CostPenaltyVecEnv, PPOLagrangian
+
+ENV_ID = "OffshoreCraneMismatch-v1"
+
+
+class ScriptedForces(VecEnv):
+    """Two envs: step t returns reward -1, cost ``costs[t]``, thrust ``thrust[t]`` (N) and
+    surge ``x[t]`` (m, X_eq = 2 m); no episode ends."""
+
+    X_EQ = 2.0
+
+    def __init__(self, costs, thrust, x):
+        box = gymnasium.spaces.Box(-1.0, 1.0, (1,), np.float32)
+        super().__init__(2, box, box)
+        self.costs, self.thrust, self.x = map(np.asarray, (costs, thrust, x))
+        self.t = 0
+
+    def reset(self):
+        return np.zeros((2, 1), np.float32)
+
+    def step_async(self, actions):
+        pass
+
+    def step_wait(self):
+        t = self.t % len(self.costs)
+        self.t += 1
+        infos = [{"cost": float(self.costs[t, j]), "forces": np.array([self.thrust[t, j], 0.0]),
+                  "state": np.array([self.x[t, j], 0.0, 0.0, 0.0])} for j in range(2)]
+        return np.zeros((2, 1), np.float32), -np.ones(2, np.float32), np.zeros(2, bool), infos
+
+    def close(self):
+        pass
+
+    def get_attr(self, name, indices=None):
+        return [self.X_EQ if name == "x_eq" else None] * 2
+
+    def set_attr(self, name, value, indices=None):
+        pass
+
+    def env_method(self, *args, **kwargs):
+        return [None, None]
+
+    def env_is_wrapped(self, wrapper_class, indices=None):
+        return [False, False]
+
+
+def _scripted(n=6, seed=0):
+    rng = np.random.default_rng(seed)
+    return (rng.integers(0, 2, (n, 2)), rng.uniform(-6e5, 6e5, (n, 2)),
+            2.0 + rng.uniform(-4.0, 4.0, (n, 2)))
+
+
+def test_force_and_surge_costs_on_a_real_rollout():
+    """On the native vector env, the rollout's sums are those of (u_T / F_b)^2 and ((X -
+    X_eq) / X_b)^2 over the scored steps, recomputed from the infos."""
+    from offshore_gym.envs import SB3VecEnvAdapter
+
+    venv = SB3VecEnvAdapter(gymnasium.make_vec(ENV_ID, num_envs=3,
+                                               vectorization_mode="vector_entry_point"))
+    venv.seed(7)
+    env = CostPenaltyVecEnv(venv, "rate", cost_start=4, extra={"force": 300.0, "surge": 1.5})
+    x_eq = venv.get_attr("x_eq")[0]
+    env.reset()
+    rng = np.random.default_rng(1)
+    f2 = x2 = 0.0
+    for step in range(1, 13):
+        _, _, _, infos = env.step(rng.uniform(-1.0, 1.0, (3, 2)))
+        if step > 4:
+            f2 += sum((i["forces"][0] / 3e5) ** 2 for i in infos)
+            x2 += sum(((i["state"][0] - x_eq) / 1.5) ** 2 for i in infos)
+    assert env.extra_n == {"force": 24, "surge": 24}  # 8 scored steps x 3 envs
+    assert f2 > 0.0 and x2 > 0.0
+    assert env.extra_sum["force"] == pytest.approx(f2, rel=1e-12)
+    assert env.extra_sum["surge"] == pytest.approx(x2, rel=1e-12)
+    j = env.measured_extra()
+    assert j["force"] == pytest.approx(f2 / 24) and j["surge"] == pytest.approx(x2 / 24)
+
+
+def test_combined_reward_is_the_lagrangian_over_one_plus_the_multipliers():
+    costs, thrust, x = _scripted()
+    env = CostPenaltyVecEnv(ScriptedForces(costs, thrust, x), "rate",
+                            extra={"force": 400.0, "surge": 2.5})
+    env.lam, env.extra_lam = 3.0, {"force": 0.5, "surge": 2.0}
+    env.reset()
+    shaped = np.array([env.step(np.zeros((2, 1)))[1] for _ in range(6)])
+    cf = (thrust / 4e5) ** 2
+    cx = ((x - ScriptedForces.X_EQ) / 2.5) ** 2
+    want = (-1.0 - 3.0 * costs - 0.5 * cf - 2.0 * cx) / (1.0 + 3.0 + 0.5 + 2.0)
+    np.testing.assert_allclose(shaped, want, rtol=1e-6)
+
+
+@pytest.mark.parametrize("constraint", ["episode", "rate"])
+def test_without_extra_constraints_the_reward_is_bitwise_unchanged(constraint):
+    """No extra constraint (or a multiplier of 0) gives exactly (r - lambda c) / (1 +
+    lambda), the float32 of the single-constraint formula."""
+    costs, thrust, x = _scripted(8, seed=2)
+    plain = CostPenaltyVecEnv(ScriptedForces(costs, thrust, x), constraint)
+    zero = CostPenaltyVecEnv(ScriptedForces(costs, thrust, x), constraint,
+                             extra={"force": 300.0})
+    for env in (plain, zero):
+        env.lam = 1.7
+        env.reset()
+    seen = np.zeros(2, bool)
+    for t in range(8):
+        a = plain.step(np.zeros((2, 1)))[1]
+        b = zero.step(np.zeros((2, 1)))[1]
+        c = costs[t].astype(float)
+        if constraint == "episode":
+            c, seen = c * ~seen, seen | (c > 0)
+        want = ((np.full(2, -1.0, np.float32) - 1.7 * c) / (1.0 + 1.7)).astype(np.float32)
+        assert a.tobytes() == want.tobytes() and b.tobytes() == want.tobytes()
+
+
+@pytest.fixture()
+def fake_model():
+    """A PPOLagrangian on the scripted env with the force constraint (eta 4, F_b 300 kN)."""
+    costs, thrust, x = _scripted()
+    model = PPOLagrangian("MlpPolicy", ScriptedForces(costs, thrust, x), budget=0.5,
+                          constraint="rate", lagrangian_init=0.0, force_budget=300.0,
+                          force_lr=4.0, force_lambda_init=1.0, n_steps=4, batch_size=4,
+                          device="cpu", policy_kwargs={"net_arch": [4]})
+    model.set_logger(configure(None, []))
+    return model
+
+
+@pytest.mark.parametrize(("thrust_kN", "lam_after"), [
+    (600.0, 1.0 + 4.0 * (4.0 - 1.0)),  # J = 4 > 1: lambda rises by eta (J - 1)
+    (150.0, max(0.0, 1.0 + 4.0 * (0.25 - 1.0))),  # J = 1/4: falls, projected onto 0
+    (300.0, 1.0),  # J = 1: on the budget, unchanged
+])
+def test_dual_step_sign_and_projection(fake_model, thrust_kN, lam_after):
+    env = fake_model.cost_env
+    assert env.extra_lam == {"force": 1.0}
+    env.extra_sum["force"], env.extra_n["force"] = 10 * (thrust_kN / 300.0) ** 2, 10
+    fake_model.dual_step()
+    row = fake_model.lagrangian_trace[-1]
+    assert row["cost_force"] == pytest.approx((thrust_kN / 300.0) ** 2)
+    assert env.extra_lam["force"] == pytest.approx(lam_after) == row["lambda_force"]
+    assert lam_after >= 0.0
+    assert env.extra_sum == {"force": 0.0} and env.extra_n == {"force": 0}  # per rollout
+    fake_model.dual_step()  # no scored step in this rollout: lambda kept, cost NaN
+    assert np.isnan(fake_model.lagrangian_trace[-1]["cost_force"])
+    assert env.extra_lam["force"] == pytest.approx(lam_after)
+
+
+def test_the_trace_has_no_extra_keys_without_extra_constraints():
+    costs, thrust, x = _scripted()
+    model = PPOLagrangian("MlpPolicy", ScriptedForces(costs, thrust, x), budget=0.5,
+                          constraint="rate", n_steps=4, batch_size=4, device="cpu",
+                          policy_kwargs={"net_arch": [4]})
+    model.set_logger(configure(None, []))
+    assert model.cost_env.extra == {}
+    model.dual_step()
+    assert set(model.lagrangian_trace[-1]) == {"timesteps", "cost", "lambda", "nu"}
+
+
+@pytest.mark.parametrize(("key", "value", "exc"), [
+    ("force_budget", 0.0, ValueError), ("force_budget", -300.0, ValueError),
+    ("force_budget", float("nan"), ValueError), ("force_budget", "300", TypeError),
+    ("surge_budget", 0.0, ValueError), ("force_lr", -1.0, ValueError),
+    ("surge_lambda_init", -0.5, ValueError), ("force_lambda_init", float("inf"), ValueError),
+])
+def test_bad_extra_settings_name_the_argument_and_value(key, value, exc):
+    costs, thrust, x = _scripted()
+    with pytest.raises(exc, match=key) as err:
+        PPOLagrangian("MlpPolicy", ScriptedForces(costs, thrust, x), n_steps=4, batch_size=4,
+                      device="cpu", **{key: value})
+    assert repr(value) in str(err.value) or str(value) in str(err.value)
+
+
+def test_unknown_extra_constraint_is_named():
+    costs, thrust, x = _scripted()
+    with pytest.raises(ValueError, match="torque"):
+        CostPenaltyVecEnv(ScriptedForces(costs, thrust, x), extra={"torque": 1.0})
