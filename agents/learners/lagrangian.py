@@ -39,9 +39,10 @@ PPO-Lagrangian keeps one multiplier per cost), may be added to any of those (the
   force (``info["forces"][0]``) and F_b = ``force_budget`` in kN: the RMS thruster force
   over the scored window at most F_b (a rate constraint on the mean squared force,
   written in units of the budget so that J - 1 is dimensionless).
-* ``"surge"``: mean over the scored steps of ((X - X_eq) / X_b)^2 <= 1, X from
-  ``info["state"][0]``, X_eq the env's ``x_eq`` and X_b = ``surge_budget`` in m: the RMS
-  surge offset at most X_b.
+* ``"surge"``: mean over the scored steps of ((|X - X_eq| - m)^+ / X_b)^2 <= 1, X from
+  ``info["state"][0]``, X_eq the env's ``x_eq``, X_b = ``surge_budget`` in m and m =
+  ``surge_margin`` >= 0 in m: with m = 0 the RMS surge offset at most X_b; with m > 0 only
+  the excursions beyond m count (a hinge on the tail, where the 5 m exceedances are).
 
 With multipliers lambda_i the reward seen by PPO is r' = (r - sum_i lambda_i c_i) / (1 +
 sum_i lambda_i); each lambda_i <- max(0, lambda_i + eta_i (J_i - 1)) once per rollout,
@@ -122,9 +123,10 @@ class CostPenaltyVecEnv(VecEnvWrapper):
 
     def __init__(self, venv: VecEnv, constraint: str = "episode", window: int = 32,
                  cost_start: int = 0, cvar_level: float = 0.9,
-                 extra: dict[str, float] | None = None) -> None:
+                 extra: dict[str, float] | None = None, surge_margin: float = 0.0) -> None:
         super().__init__(venv)
         self.extra = check_extra(extra)
+        self.surge_margin = check_real("surge_margin", surge_margin, 0.0)
         self.extra_lam = dict.fromkeys(self.extra, 0.0)
         self.extra_sum = dict.fromkeys(self.extra, 0.0)
         self.extra_n = dict.fromkeys(self.extra, 0)
@@ -201,7 +203,8 @@ class CostPenaltyVecEnv(VecEnvWrapper):
             if name == "force":
                 q = np.array([float(i["forces"][0]) for i in infos]) / (1e3 * budget)
             else:
-                q = (np.array([float(i["state"][0]) for i in infos]) - self._x_eq) / budget
+                x = np.abs(np.array([float(i["state"][0]) for i in infos]) - self._x_eq)
+                q = np.maximum(x - self.surge_margin, 0.0) / budget
             c = q * q * scored
             self.extra_sum[name] += float(c.sum())
             self.extra_n[name] += n
@@ -257,6 +260,8 @@ class PPOLagrangian(PPO):
         window <= X_b.  Default none.
     surge_lr, surge_lambda_init : float
         As ``force_lr``, ``force_lambda_init``.
+    surge_margin : float
+        m >= 0, m: the surge cost counts only |X - X_eq| beyond m (module docstring).
 
     Attributes
     ----------
@@ -271,7 +276,8 @@ class PPOLagrangian(PPO):
                  cvar_level: float = 0.9, force_budget: float | None = None,
                  force_lr: float = 1.0, force_lambda_init: float = 0.0,
                  surge_budget: float | None = None, surge_lr: float = 1.0,
-                 surge_lambda_init: float = 0.0, **kwargs: Any) -> None:
+                 surge_lambda_init: float = 0.0, surge_margin: float = 0.0,
+                 **kwargs: Any) -> None:
         self.budget = check_budget(budget)
         self.constraint = check_choice("constraint", constraint, CONSTRAINTS)
         self.lagrangian_lr = check_real("lagrangian_lr", lagrangian_lr, 0.0)
@@ -286,6 +292,7 @@ class PPOLagrangian(PPO):
                          "surge": check_real("surge_lr", surge_lr, 0.0)}
         self.extra_init = {"force": check_real("force_lambda_init", force_lambda_init, 0.0),
                            "surge": check_real("surge_lambda_init", surge_lambda_init, 0.0)}
+        self.surge_margin = check_real("surge_margin", surge_margin, 0.0)
         self.lagrangian_trace: list[dict[str, float]] = []
         super().__init__(policy, env, **kwargs)
         if self.env is not None:
@@ -296,7 +303,8 @@ class PPOLagrangian(PPO):
             return venv
         extras = getattr(self, "extra_budgets", {})  # absent in models saved before them
         wrapped = CostPenaltyVecEnv(venv, self.constraint, self.cost_window, self.cost_start,
-                                    self.cvar_level, extras or None)
+                                    self.cvar_level, extras or None,
+                                    getattr(self, "surge_margin", 0.0))
         last = self.lagrangian_trace[-1] if self.lagrangian_trace else None
         wrapped.lam = last["lambda"] if last else self.lagrangian_init
         for k in extras:

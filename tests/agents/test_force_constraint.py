@@ -184,3 +184,21 @@ def test_unknown_extra_constraint_is_named():
     costs, thrust, x = _scripted()
     with pytest.raises(ValueError, match="torque"):
         CostPenaltyVecEnv(ScriptedForces(costs, thrust, x), extra={"torque": 1.0})
+
+
+def test_surge_margin_counts_only_the_excursion_beyond_it():
+    costs, thrust, x = _scripted(8, seed=4)
+    env = CostPenaltyVecEnv(ScriptedForces(costs, thrust, x), "rate",
+                            extra={"surge": 0.5}, surge_margin=2.0)
+    env.reset()
+    for _ in range(8):
+        env.step(np.zeros((2, 1)))
+    beyond = np.maximum(np.abs(x - ScriptedForces.X_EQ) - 2.0, 0.0)
+    assert beyond.max() > 0.0 and (beyond == 0.0).any()  # both sides of the hinge seen
+    assert env.measured_extra()["surge"] == pytest.approx(np.mean((beyond / 0.5) ** 2))
+    with pytest.raises(ValueError, match="surge_margin"):
+        CostPenaltyVecEnv(ScriptedForces(costs, thrust, x), extra={"surge": 0.5},
+                          surge_margin=-1.0)
+    with pytest.raises(ValueError, match="surge_margin"):
+        PPOLagrangian("MlpPolicy", ScriptedForces(costs, thrust, x), n_steps=4, batch_size=4,
+                      device="cpu", surge_budget=1.0, surge_margin=float("nan"))
