@@ -43,6 +43,13 @@ PPO-Lagrangian keeps one multiplier per cost), may be added to any of those (the
   ``info["state"][0]``, X_eq the env's ``x_eq``, X_b = ``surge_budget`` in m and m =
   ``surge_margin`` >= 0 in m: with m = 0 the RMS surge offset at most X_b; with m > 0 only
   the excursions beyond m count (a hinge on the tail, where the 5 m exceedances are).
+* ``"surge_cvar"``: CVaR_beta of Z_x = max |X - X_eq| over the scored window <= X_c =
+  ``surge_cvar_budget`` in m (beta = ``cvar_level``): the tail form of the ``"cvar"``
+  constraint applied to surge, its per-step cost the increment of (M_t - nu_x)^+ / ((1 -
+  beta) X_c) (telescoping to the episode's (Z_x - nu_x)^+ / ((1 - beta) X_c)), J its
+  empirical CVaR over the last ``window`` episodes divided by X_c, nu_x their beta-quantile
+  set at each dual step.  A sparse cost of the same scale as the alpha one, where the rate
+  forms above are dense.
 
 With multipliers lambda_i the reward seen by PPO is r' = (r - sum_i lambda_i c_i) / (1 +
 sum_i lambda_i); each lambda_i <- max(0, lambda_i + eta_i (J_i - 1)) once per rollout,
@@ -75,7 +82,7 @@ __all__ = ["CONSTRAINTS", "EXTRA_CONSTRAINTS", "CostPenaltyVecEnv", "PPOLagrangi
 #: The constraint forms.
 CONSTRAINTS = ("episode", "rate", "cvar")
 #: The extra rate constraints (module docstring) and the unit of their budget.
-EXTRA_CONSTRAINTS = {"force": "kN", "surge": "m"}
+EXTRA_CONSTRAINTS = {"force": "kN", "surge": "m", "surge_cvar": "m"}
 
 
 def check_budget(budget: Any) -> float:
@@ -131,7 +138,10 @@ class CostPenaltyVecEnv(VecEnvWrapper):
         self.extra_sum = dict.fromkeys(self.extra, 0.0)
         self.extra_n = dict.fromkeys(self.extra, 0)
         self._x_eq = None
-        if "surge" in self.extra:
+        self.x_nu = 0.0  # VaR of max |X - X_eq| of the "surge_cvar" constraint (m)
+        self._xmax = np.zeros(self.num_envs)
+        self.x_episodes: deque[float] = deque(maxlen=check_int("window", window, 1))
+        if "surge" in self.extra or "surge_cvar" in self.extra:
             x_eq = venv.get_attr("x_eq")[0]
             if x_eq is None:
                 raise ValueError("the surge constraint needs the env's x_eq (get_attr('x_eq') "
@@ -153,6 +163,7 @@ class CostPenaltyVecEnv(VecEnvWrapper):
         self._seen[:] = False
         self._steps[:] = 0
         self._max[:] = 0.0
+        self._xmax[:] = 0.0
         return self.venv.reset()
 
     def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
@@ -178,6 +189,9 @@ class CostPenaltyVecEnv(VecEnvWrapper):
         self.rollout_costs.extend(raw.tolist())
         extra = self._extra_costs(infos, scored) if self.extra else None
         for j in np.flatnonzero(done):
+            if "surge_cvar" in self.extra:
+                self.x_episodes.append(float(self._xmax[j]))
+                self._xmax[j] = 0.0
             self.episodes.append(float(self._max[j]) if self.constraint == "cvar"
                                  else float(self._seen[j]))
             self._seen[j] = False
@@ -202,6 +216,14 @@ class CostPenaltyVecEnv(VecEnvWrapper):
         for name, budget in self.extra.items():
             if name == "force":
                 q = np.array([float(i["forces"][0]) for i in infos]) / (1e3 * budget)
+            elif name == "surge_cvar":
+                x = np.abs(np.array([float(i["state"][0]) for i in infos]) - self._x_eq)
+                new = np.where(scored, np.maximum(self._xmax, x), self._xmax)
+                out[name] = (np.maximum(new - self.x_nu, 0.0)
+                             - np.maximum(self._xmax - self.x_nu, 0.0)) / (
+                    (1.0 - self.cvar_level) * budget)
+                self._xmax = new
+                continue
             else:
                 x = np.abs(np.array([float(i["state"][0]) for i in infos]) - self._x_eq)
                 q = np.maximum(x - self.surge_margin, 0.0) / budget
@@ -213,8 +235,12 @@ class CostPenaltyVecEnv(VecEnvWrapper):
 
     def measured_extra(self) -> dict[str, float | None]:
         """J_i of each extra constraint over the rollout's scored steps (None without any)."""
-        return {k: self.extra_sum[k] / self.extra_n[k] if self.extra_n[k] else None
-                for k in self.extra}
+        out = {k: self.extra_sum[k] / self.extra_n[k] if self.extra_n[k] else None
+               for k in self.extra}
+        if "surge_cvar" in self.extra:
+            out["surge_cvar"] = (empirical_cvar(self.x_episodes, self.cvar_level)[1]
+                                 / self.extra["surge_cvar"] if self.x_episodes else None)
+        return out
 
     def measured_cost(self) -> float | None:
         """J_c of the constraint (None before any episode ends, for ``"episode"`` and
@@ -262,6 +288,11 @@ class PPOLagrangian(PPO):
         As ``force_lr``, ``force_lambda_init``.
     surge_margin : float
         m >= 0, m: the surge cost counts only |X - X_eq| beyond m (module docstring).
+    surge_cvar_budget : float, optional
+        X_c > 0, m: adds the ``"surge_cvar"`` constraint CVaR_beta(max |X - X_eq| over the
+        scored window) <= X_c.  Default none.
+    surge_cvar_lr, surge_cvar_lambda_init : float
+        As ``force_lr``, ``force_lambda_init`` (the dual step is on J / X_c - 1).
 
     Attributes
     ----------
@@ -277,7 +308,8 @@ class PPOLagrangian(PPO):
                  force_lr: float = 1.0, force_lambda_init: float = 0.0,
                  surge_budget: float | None = None, surge_lr: float = 1.0,
                  surge_lambda_init: float = 0.0, surge_margin: float = 0.0,
-                 **kwargs: Any) -> None:
+                 surge_cvar_budget: float | None = None, surge_cvar_lr: float = 1.0,
+                 surge_cvar_lambda_init: float = 0.0, **kwargs: Any) -> None:
         self.budget = check_budget(budget)
         self.constraint = check_choice("constraint", constraint, CONSTRAINTS)
         self.lagrangian_lr = check_real("lagrangian_lr", lagrangian_lr, 0.0)
@@ -285,13 +317,16 @@ class PPOLagrangian(PPO):
         self.cost_window = check_int("cost_window", cost_window, 1)
         self.cost_start = check_int("cost_start", cost_start, 0)
         self.cvar_level = check_real("cvar_level", cvar_level, 0.0, 1.0, high_open=True)
-        self.extra_budgets = check_extra({k: b for k, b in (("force", force_budget),
-                                                            ("surge", surge_budget))
-                                          if b is not None})
+        self.extra_budgets = check_extra({k: b for k, b in (
+            ("force", force_budget), ("surge", surge_budget),
+            ("surge_cvar", surge_cvar_budget)) if b is not None})
         self.extra_lr = {"force": check_real("force_lr", force_lr, 0.0),
-                         "surge": check_real("surge_lr", surge_lr, 0.0)}
-        self.extra_init = {"force": check_real("force_lambda_init", force_lambda_init, 0.0),
-                           "surge": check_real("surge_lambda_init", surge_lambda_init, 0.0)}
+                         "surge": check_real("surge_lr", surge_lr, 0.0),
+                         "surge_cvar": check_real("surge_cvar_lr", surge_cvar_lr, 0.0)}
+        self.extra_init = {
+            "force": check_real("force_lambda_init", force_lambda_init, 0.0),
+            "surge": check_real("surge_lambda_init", surge_lambda_init, 0.0),
+            "surge_cvar": check_real("surge_cvar_lambda_init", surge_cvar_lambda_init, 0.0)}
         self.surge_margin = check_real("surge_margin", surge_margin, 0.0)
         self.lagrangian_trace: list[dict[str, float]] = []
         super().__init__(policy, env, **kwargs)
@@ -345,6 +380,10 @@ class PPOLagrangian(PPO):
             row[f"lambda_{k}"] = env.extra_lam[k]
             self.logger.record(f"lagrangian/lambda_{k}", env.extra_lam[k])
             env.extra_sum[k], env.extra_n[k] = 0.0, 0
+        if "surge_cvar" in env.extra:
+            if env.x_episodes:
+                env.x_nu = empirical_cvar(env.x_episodes, self.cvar_level)[0]
+            row["nu_surge_cvar"] = env.x_nu
         self.lagrangian_trace.append(row)
         self.logger.record("lagrangian/lambda", env.lam)
         if jc is not None:

@@ -4,7 +4,8 @@
 the learner's own (PPO-Lagrangian: ``budget``, ``constraint``, ``lagrangian_lr``,
 ``lagrangian_init``, ``cost_window``, ``cost_start``, ``cvar_level``, optionally the extra
 rate constraints ``force_budget``/``force_lr``/``force_lambda_init`` and
-``surge_budget``/``surge_lr``/``surge_lambda_init``/``surge_margin``; the residual:
+``surge_budget``/``surge_lr``/``surge_lambda_init``/``surge_margin``, ``surge_cvar_*``; the
+residual:
 ``residual_scale``, ``residual_base``).  :func:`train_learner` is a thin call into
 :func:`agents.training.train_algorithm` -- the same trainer as ``offshore-gym train --algo
 <algo>`` (rl_zoo3's experiment manager on the native vector env, the observation scales as
@@ -37,7 +38,8 @@ HYPERPARAMS_DIR = Path(__file__).resolve().parents[1] / "hyperparams"
 _LAGRANGIAN_KEYS = ("budget", "constraint", "lagrangian_lr", "lagrangian_init", "cost_window",
                     "cost_start", "cvar_level", "force_budget", "force_lr",
                     "force_lambda_init", "surge_budget", "surge_lr", "surge_lambda_init",
-                    "surge_margin")
+                    "surge_margin", "surge_cvar_budget", "surge_cvar_lr",
+                    "surge_cvar_lambda_init")
 #: Learner name -> (dotted class, hyperparameter file, the learner's own keys).
 ALGOS: dict[str, tuple[str, str, tuple[str, ...]]] = {
     "ppo_lagrangian": ("agents.learners.lagrangian.PPOLagrangian", "ppo_lagrangian.yml",

@@ -202,3 +202,38 @@ def test_surge_margin_counts_only_the_excursion_beyond_it():
     with pytest.raises(ValueError, match="surge_margin"):
         PPOLagrangian("MlpPolicy", ScriptedForces(costs, thrust, x), n_steps=4, batch_size=4,
                       device="cpu", surge_budget=1.0, surge_margin=float("nan"))
+
+
+class ScriptedSurgeEpisodes(ScriptedForces):
+    """ScriptedForces with scripted episode ends (``dones[t]``)."""
+
+    def __init__(self, costs, thrust, x, dones):
+        super().__init__(costs, thrust, x)
+        self.dones = np.asarray(dones, bool)
+
+    def step_wait(self):
+        t = self.t
+        obs, rew, _, infos = super().step_wait()
+        return obs, rew, self.dones[t].copy(), infos
+
+
+def test_surge_cvar_cost_telescopes_to_the_episode_excess():
+    from agents.learners.lagrangian import empirical_cvar
+
+    costs, thrust, x = _scripted(12, seed=5)
+    dones = np.zeros((12, 2))
+    dones[5, 0] = dones[11, 0] = dones[11, 1] = 1
+    env = CostPenaltyVecEnv(ScriptedSurgeEpisodes(np.zeros((12, 2)), thrust, x, dones),
+                            "rate", window=8, cost_start=2, cvar_level=0.75,
+                            extra={"surge_cvar": 0.5})
+    env.x_nu, env.lam, env.extra_lam = 1.0, 0.0, {"surge_cvar": 1.0}
+    env.reset()
+    shaped = np.array([env.step(np.zeros((2, 1)))[1] for _ in range(12)])
+    cost = 2.0 * shaped + 1.0  # r' = (-1 - 1 c) / (1 + 1)
+    dx = np.abs(x - ScriptedForces.X_EQ)
+    z = np.array([dx[2:6, 0].max(), dx[8:12, 0].max(), dx[2:12, 1].max()])
+    got = [-cost[0:6, 0].sum(), -cost[6:12, 0].sum(), -cost[:, 1].sum()]
+    np.testing.assert_allclose(got, np.maximum(z - 1.0, 0.0) / (0.25 * 0.5), rtol=1e-5)
+    assert sorted(env.x_episodes) == pytest.approx(sorted(z))
+    assert env.measured_extra()["surge_cvar"] == pytest.approx(
+        empirical_cvar(z, 0.75)[1] / 0.5)
