@@ -90,7 +90,8 @@ import numpy as np
 from numba import get_parallel_chunksize, njit, prange, set_parallel_chunksize, types
 from numba.extending import overload
 
-from . import models, rng
+from . import libm_sincos, models, rng
+from .libm_sincos import SINCOS_LIMIT, sincos_small
 from .models import barge_accel, crane_accel_sc
 from .parallel import serial_work, source_key
 from .rng import normal_draw
@@ -156,7 +157,8 @@ BLOCK = 256
 # The sources every kernel inlines: their hash is a closure constant of the kernels, which
 # numba's cache key includes (see offshore_gym.parallel), so an edit of any of them
 # triggers a fresh compile instead of loading stale machine code.
-_SOURCE_KEY = source_key(rng.__file__, models.__file__, __file__)
+_SOURCE_KEY = source_key(rng.__file__, models.__file__, libm_sincos.__file__,
+                         libm_sincos.TABLE_PATH, __file__)
 
 # serial below this much work per call (OFFSHORE_GYM_SERIAL_WORK, read at import), counted
 # in barge-Heun path-steps: a path-step of each (model, scheme) weighs its measured cost
@@ -671,9 +673,15 @@ def _crane_stage(nb, y, sc, ue, frow, fconst, pt, wt, kind, jons, k):
     math library's sincos), then the rest in a loop without calls, which packs into SIMD.
     Every group of rows is one 2D array of BLOCK columns (a constant), so the compiler
     sees rows at constant distances and checks few pointers for overlap."""
+    n_lib = 0
     for b in range(nb):
-        sc[0, b] = np.sin(y[1, b])
-        sc[1, b] = np.cos(y[1, b])
+        sc[0, b], sc[1, b], ok = sincos_small(y[1, b])
+        n_lib += 0 if ok else 1
+    if n_lib > 0:  # |alpha| >= 0.855 rad (or not finite): the library itself
+        for b in range(nb):
+            if not abs(y[1, b]) < SINCOS_LIMIT:
+                sc[0, b] = np.sin(y[1, b])
+                sc[1, b] = np.cos(y[1, b])
     for b in range(nb):
         fw = frow[b] if jons else fconst
         s = ue[2, b]

@@ -31,7 +31,7 @@ from numba.core.registry import CPUDispatcher
 from analysis.lsl import _kernels as lsl_kernels
 from analysis.rare import kernels as rare_kernels
 from analysis.risk import closed_loop_kernels
-from offshore_gym import integrators, models, rng
+from offshore_gym import integrators, libm_sincos, models, rng
 from offshore_gym.attractors import _variational
 from offshore_gym.parallel import keyed_njit, source_key
 
@@ -92,8 +92,9 @@ def test_source_key_changes_with_any_source(tmp_path) -> None:
     b.write_text("y = 3\n")
     assert source_key(a, b) != k0
     assert source_key(b, a) != source_key(a, b)  # the order is part of the key
-    # the integrators' key covers the modules they inline
+    # the integrators' key covers the modules they inline and the sincos table compiled in
     assert integrators._SOURCE_KEY == source_key(rng.__file__, models.__file__,
+                                                 libm_sincos.__file__, libm_sincos.TABLE_PATH,
                                                  integrators.__file__)
 
 
