@@ -13,6 +13,8 @@ own number, so draw ``j`` is a function of (stream, j) alone.
 
 from __future__ import annotations
 
+import decimal
+
 import numpy as np
 from numba import njit, uint64
 
@@ -68,14 +70,28 @@ _ZIG_V = 0.00492867323399
 
 
 def _ziggurat_tables() -> tuple[np.ndarray, np.ndarray]:
+    """The layer edges x_0 > x_1 = r > ... > x_255 > x_256 = 0 and the ratios x_{i+1} / x_i.
+
+    The recurrence x_i = sqrt(-2 ln(v / x_{i-1} + f(x_{i-1}))), f(t) = exp(-t^2 / 2), is
+    evaluated in 60-digit decimal arithmetic and each edge rounded to the nearest double
+    once, so the table is the same on every CPU and C library.  (It used to be evaluated
+    in float64 with ``np.exp`` / ``np.log``, whose bits depend on the CPU: NumPy's own
+    AVX-512 exp and log differ from the C library's in the last bit for some arguments,
+    so the normals differed between machines.)"""
+    ctx = decimal.Context(prec=60)
+    r, v = ctx.create_decimal_from_float(_ZIG_R), ctx.create_decimal_from_float(_ZIG_V)
+    half = decimal.Decimal("0.5")
+
+    def f(t: decimal.Decimal) -> decimal.Decimal:
+        return ctx.exp(ctx.minus(ctx.multiply(half, ctx.multiply(t, t))))
+
     c = 256
-    x = np.empty(c + 1)
-    f = lambda t: np.exp(-0.5 * t * t)  # noqa: E731
-    x[0] = _ZIG_V / f(_ZIG_R)
-    x[1] = _ZIG_R
-    for i in range(2, c):
-        x[i] = np.sqrt(-2.0 * np.log(_ZIG_V / x[i - 1] + f(x[i - 1])))
-    x[c] = 0.0
+    exact = [ctx.divide(v, f(r)), r]
+    for _ in range(2, c):
+        prev = exact[-1]
+        inner = ctx.add(ctx.divide(v, prev), f(prev))
+        exact.append(ctx.sqrt(ctx.multiply(decimal.Decimal(-2), ctx.ln(inner))))
+    x = np.array([float(e) for e in exact] + [0.0])
     return x, x[1:] / x[:-1]
 
 

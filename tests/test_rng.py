@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import decimal
 import math
 
 import numpy as np
 import pytest
 from scipy import stats
 
+from offshore_gym import rng
 from offshore_gym.rng import key_from_seed, normal, uniforms
 
 N_PATHS, N_STEPS = 2000, 2000  # 4e6 draws
@@ -105,3 +107,35 @@ def test_key_from_seed():
     for bad in ("7", 1.5, True):
         with pytest.raises(TypeError, match="seed must be"):
             key_from_seed(bad)  # type: ignore[arg-type]
+
+
+def test_ziggurat_layers_have_equal_area() -> None:
+    """Every layer of the table holds the area v = 0.00492867323399 (Marsaglia & Tsang's
+    256-layer ziggurat): x_i (f(x_{i+1}) - f(x_i)) = v for the rectangles, and the base
+    strip r f(r) + the Gaussian tail beyond r = v too (to the 6 digits to which the
+    published r and v agree); the edges decrease to 0."""
+    x = rng._ZX
+    f = np.exp(-0.5 * x * x)
+    area = x[1:-1] * (f[2:] - f[1:-1])
+    np.testing.assert_allclose(area[:-1], rng._ZIG_V, rtol=1e-13)
+    # the top layer x_255 (1 - f(x_255)) closes only to the 12 digits v is published with
+    assert area[-1] == pytest.approx(rng._ZIG_V, rel=1e-8)
+    tail = math.sqrt(math.pi / 2) * math.erfc(rng._ZIG_R / math.sqrt(2))
+    assert x[0] * f[1] == pytest.approx(rng._ZIG_V, rel=1e-15)
+    assert rng._ZIG_R * f[1] + tail == pytest.approx(rng._ZIG_V, rel=1e-6)
+    assert np.all(np.diff(x) < 0) and x[-1] == 0.0
+    np.testing.assert_array_equal(rng._ZRATIO, x[1:] / x[:-1])
+
+
+def test_ziggurat_table_is_the_rounded_exact_recurrence() -> None:
+    """The edges are the exact recurrence rounded once: recomputed here at 90 digits (the
+    module uses 60) they are the same doubles, so no CPU's exp/log enters the normals."""
+    ctx = decimal.Context(prec=90)
+    v, t = ctx.create_decimal_from_float(rng._ZIG_V), ctx.create_decimal_from_float(rng._ZIG_R)
+    half = decimal.Decimal("0.5")
+    exact = [ctx.divide(v, ctx.exp(-half * t * t)), t]
+    for _ in range(254):
+        prev = exact[-1]
+        inner = ctx.add(ctx.divide(v, prev), ctx.exp(-half * prev * prev))
+        exact.append(ctx.sqrt(-2 * ctx.ln(inner)))
+    np.testing.assert_array_equal(rng._ZX[:-1], np.array([float(e) for e in exact]))

@@ -1,15 +1,20 @@
-"""The kernels' bits pinned to those of commit 3e1610e (issue 16).
+"""The kernels' bits pinned (issue 16).
 
 Commit 3e1610e introduced the grouped fused JONSWAP sum; its successor changed only where
-the kernels read the JONSWAP coefficients from (a per-block, harmonic-major array the
-simulator keeps between calls instead of a per-call transpose of an (N, 2K) array).  The
-SHA-256 digests below are of the final states and running maxima that 3e1610e computed
-on this project's reference machine (x86-64, numba's LLVM, glibc's libm) for every
-model x scheme x noise: through ``Simulator.run`` (calls of 33 steps; serial and
-parallel builds; 1 and 2 threads) and through ``Simulator.advance`` one control interval
-at a time with a few paths' phases redrawn between calls, as an environment does.  A
-different libm can change the cosines and so the digests; the relative tests of
-``test_kernels_reference.py`` and ``test_kernels_jonswap.py`` do not depend on it.
+the kernels read the JONSWAP coefficients from, and the crane's sines and cosines are now
+evaluated in vectorizable form with the C library's bits (:mod:`offshore_gym.libm_sincos`):
+the digests of the noise-free and the JONSWAP cases are still those 3e1610e computed.
+Those of white and filtered noise changed once, when the ziggurat's layer table began to
+be computed in exact decimal arithmetic (before, NumPy's float64 exp/log made it depend
+on the CPU: AVX-512 machines and others gave different normals).
+
+The SHA-256 digests below are of the final states and running maxima for every model x
+scheme x noise (x86-64, numba's LLVM, glibc 2.36's libm): through ``Simulator.run``
+(calls of 33 steps; serial and parallel builds; 1 and 2 threads) and through
+``Simulator.advance`` one control interval at a time with a few paths' phases redrawn
+between calls, as an environment does.  A different libm can change the cosines and so
+the digests; the relative tests of ``test_kernels_reference.py`` and
+``test_kernels_jonswap.py`` do not depend on it.
 """
 
 from __future__ import annotations
@@ -81,39 +86,39 @@ def digests(model: str, scheme: str, noise: str, serial_work: int | None = None)
     return out
 
 
-# digests of commit 3e1610e, (model, scheme, noise) -> (run, advance); the same for the
-# serial and the parallel builds, on one and two threads
+# (model, scheme, noise) -> (run, advance): the same for the serial and the parallel
+# builds, on one and two threads
 PINNED: dict[tuple[str, str, str], tuple[str, str]] = {
-    ('barge', 'euler_maruyama', 'none'): ('0832530e81934ad63c59', '543a6ce7f31d21285562'),
-    ('barge', 'euler_maruyama', 'white'): ('8a01440ef3eecad4fc98', '32779a782866c01891a8'),
-    ('barge', 'euler_maruyama', 'filtered'): ('cde0eaee995a7b88443b', '30c3ae7ca3c229278b80'),
+    ('barge', 'euler_maruyama', 'filtered'): ('1e697b70f8603c5f726b', '998d927c7aaaad34ca3d'),
     ('barge', 'euler_maruyama', 'jonswap'): ('72f6b46990611667e7ee', '21232c10d3d149fb59e7'),
-    ('barge', 'heun', 'none'): ('2a4a22fc0f75c9af90a6', '2a262a4370fa7033fb94'),
-    ('barge', 'heun', 'white'): ('94fc836e0b8b9c7044d1', '0f41a6bc64a4c2f0c563'),
-    ('barge', 'heun', 'filtered'): ('fca1afd843625767f920', 'e6d070abf31e07badd6a'),
+    ('barge', 'euler_maruyama', 'none'): ('0832530e81934ad63c59', '543a6ce7f31d21285562'),
+    ('barge', 'euler_maruyama', 'white'): ('ba1016721b0c22b8173e', '5b43e88966b297b5ac56'),
+    ('barge', 'heun', 'filtered'): ('2d3029c29c15e66e441a', '7e57d2767e16c2c1a1d1'),
     ('barge', 'heun', 'jonswap'): ('d2e3e0f8c3956123e3c1', '42c0bd00321f8265338a'),
-    ('barge', 'rk4', 'none'): ('4d82ac943cba6c078dfc', '47345218983129021521'),
-    ('barge', 'rk4', 'white'): ('a6a721c37e356fba6b03', 'cb8a2c73f40fd1ec500f'),
-    ('barge', 'rk4', 'filtered'): ('a36732304e932f6bdc9e', '7edfce50bbc4cc1bc25f'),
+    ('barge', 'heun', 'none'): ('2a4a22fc0f75c9af90a6', '2a262a4370fa7033fb94'),
+    ('barge', 'heun', 'white'): ('22b7681ae27e5442b56f', 'e7b1f3bee5c8184ac7e2'),
+    ('barge', 'rk4', 'filtered'): ('e12dabc76b78d8a20338', 'e7906ef65872981c7566'),
     ('barge', 'rk4', 'jonswap'): ('920715a35b64145658c6', 'c13a3e06721d928209e9'),
-    ('crane', 'euler_maruyama', 'none'): ('6335ff7801bd89a2f093', '81429ca70c9407ba6c5d'),
-    ('crane', 'euler_maruyama', 'white'): ('07a9c0bc5fbf6f1d4451', 'bea786c09ba25f9f3a39'),
-    ('crane', 'euler_maruyama', 'filtered'): ('dd31d8088eff0b82cebf', '95d23df8995fee528810'),
+    ('barge', 'rk4', 'none'): ('4d82ac943cba6c078dfc', '47345218983129021521'),
+    ('barge', 'rk4', 'white'): ('1ef9612d5f65be6480d8', '1d51dcba8397711fc91b'),
+    ('crane', 'euler_maruyama', 'filtered'): ('c59ca4e4e7f968c5ee62', '439cae16d83f857703bc'),
     ('crane', 'euler_maruyama', 'jonswap'): ('48f650a2ff42cb6889db', '8e8974e79f002a69c36d'),
-    ('crane', 'heun', 'none'): ('29819fed85cb4ee9e1f2', '5cd33a499c92839ca05e'),
-    ('crane', 'heun', 'white'): ('d0fbd77a995233a2f695', '45d03a00a653e8d4aa53'),
-    ('crane', 'heun', 'filtered'): ('6eec8fdf5804888613f5', '48b72296d50135c8bc89'),
+    ('crane', 'euler_maruyama', 'none'): ('6335ff7801bd89a2f093', '81429ca70c9407ba6c5d'),
+    ('crane', 'euler_maruyama', 'white'): ('b5f0e2406b6ed491432a', 'a2b1fc796fdb0a3e5a8f'),
+    ('crane', 'heun', 'filtered'): ('fb5354db27b27a922fa0', '69161dec414503a99608'),
     ('crane', 'heun', 'jonswap'): ('569c3d42e0d694790c86', '6e28ec3065cf4c9b0eb9'),
-    ('crane', 'rk4', 'none'): ('6471990fbe2e1789c9dc', 'cc4880bb84359c908110'),
-    ('crane', 'rk4', 'white'): ('f982ab4d6d0dfb880fec', '229c2bbb4b256292752c'),
-    ('crane', 'rk4', 'filtered'): ('b2a0ba32b3e8a0f33893', '36d27648c13017751c4f'),
+    ('crane', 'heun', 'none'): ('29819fed85cb4ee9e1f2', '5cd33a499c92839ca05e'),
+    ('crane', 'heun', 'white'): ('b86390b5ec6d48311aac', '8319c12972ff2c86d420'),
+    ('crane', 'rk4', 'filtered'): ('c72d851549c316b181b9', 'cd044ce9cdeb1af33e6f'),
     ('crane', 'rk4', 'jonswap'): ('c2c29e63c03bbe5fc1d1', '9d24651e9a1ff61281f6'),
+    ('crane', 'rk4', 'none'): ('6471990fbe2e1789c9dc', 'cc4880bb84359c908110'),
+    ('crane', 'rk4', 'white'): ('4d46c5ca3f28594db0e4', 'd5ab70337e1f12aeea30'),
 }
 
 
 @pytest.mark.parametrize("serial_work", [None, 0])
 @pytest.mark.parametrize("case", sorted(PINNED))
-def test_kernel_bits_equal_those_of_3e1610e(case, serial_work) -> None:
+def test_kernel_bits_pinned(case, serial_work) -> None:
     """``serial_work=0``: every call runs the parallel build."""
     got = digests(*case, serial_work=serial_work)
     run, advance = PINNED[case]
