@@ -24,6 +24,16 @@
 #   python -c "from agents.learners.train import train_learner; train_learner(
 #       'ppo_lagrangian', 'OffshoreCraneMismatch-v1', seed=0, out_dir='runs/x',
 #       hyperparams_file='agents/hyperparams/ppo_lagrangian_suite.yml')"
+#   Thrust budget (issue 12, not adopted): the extra keys force_budget: 450 (kN, RMS u_T
+#   over the steady window of the stochastic training policy; exploration noise is ~300-340
+#   kN of it), force_lr: 1.0 bring the worst-plant RMS thrust to 323 / 327 / 338 kN (seeds
+#   0/1/2, 1024 test episodes; PPO s2 326 kN, limit 1.1 x 326 = 358), but seed 1 then loses
+#   to PPO s1 (P 0.107 against 0.084) and every seed has surge exceedances (P_x 0.001-0.026)
+#   where LQR+ff has none.  Chosen on validation seeds 10000.. (256 episodes, seed 0) from
+#   force_budget 330 / 360 / 410 / 440 / 450 / 455 / 470 / 500: worst-plant thrust 206 /
+#   235 / 286 / 308 / 322 / 342 / 382 / 386 kN, P 0.375 / 0.168 / 0.031 / 0.023 / 0.023 /
+#   0.023 / 0.016 / 0.016.  Surge constraints (surge_budget RMS 1.0 m; surge_margin 2.5 m
+#   hinge; surge_cvar_budget 4 m) did not lower the surge tail (or broke learning: P = 1).
 OffshoreCraneIrregular-v1:
   n_envs: 16
   n_timesteps: !!float 2e5
