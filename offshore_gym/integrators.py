@@ -322,12 +322,29 @@ JCHUNK = 32
 #: Doubles per explicit SIMD vector of the JONSWAP sum (512 bits; LLVM splits the vector
 #: into two or four where the CPU has narrower registers, with the same results).
 SIMD_WIDTH = 8
-#: The register tile of the JONSWAP sum: rows (half steps) x vectors of paths.  4 x 4 and
-#: 8 x 2 are the fastest in the barge RK4 JONSWAP kernel on this machine (a Sapphire
-#: Rapids Xeon, AVX-512; one thread, 64 harmonics, within the noise of each other); 4 x 2,
-#: 2 x 4, 8 x 1 and 256-bit vectors are 5-15 % slower in the kernel, tiles of 24 paths
-#: leave a tenth of a block to the plain loop (issue 16).
-TILE_ROWS, TILE_VECTORS = 4, 4
+
+
+def _has_avx512() -> bool:
+    """True where numba compiles for a CPU with AVX-512 (32 vector registers of 8 doubles),
+    False for AVX2 and narrower (16 registers of 4); ``NUMBA_CPU_FEATURES`` is honoured."""
+    from llvmlite import binding
+    from numba.core import config
+
+    features = config.CPU_FEATURES or binding.get_host_cpu_features().flatten()
+    return "+avx512f" in features.split(",")
+
+
+#: The register tile of the JONSWAP sum: rows (half steps) x vectors of paths, chosen by
+#: the CPU's registers (the bits do not depend on it: each value is summed alone).  On
+#: AVX-512, 4 x 4 (16 accumulators of 8 doubles) and 8 x 2 are the fastest in the barge
+#: RK4 JONSWAP kernel (a Sapphire Rapids Xeon; one thread, 64 harmonics, within the noise
+#: of each other); 4 x 2, 2 x 4, 8 x 1 and 256-bit vectors are 5-15 % slower, tiles of 24
+#: paths leave a tenth of a block to the plain loop.  On AVX2 (an AMD EPYC, 16 ymm
+#: registers) 4 x 4 spills: its JONSWAP cost was x3.5 white noise's in the barge RK4
+#: kernel (one thread), 4 x 1 (8 ymm accumulators, the other registers for the
+#: coefficients) gives x1.94; in vectors of 4 doubles, 4 x 2 x2.0, 6 x 2 and 5 x 2 x1.95,
+#: 4 x 3 x2.5, 2 x 2 x2.8 (one run each, issue 16).
+TILE_ROWS, TILE_VECTORS = (4, 4) if _has_avx512() else (4, 1)
 TILE_PATHS = SIMD_WIDTH * TILE_VECTORS
 #: Groups of the JONSWAP sum (:func:`_wave_forces`): K harmonics are summed in groups of
 #: ceil(K / JGROUPS).  A group is summed by fused multiply-adds from zero, and only the
