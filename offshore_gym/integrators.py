@@ -92,6 +92,7 @@ from numba.extending import overload
 
 from . import libm_sincos, models, rng
 from .libm_sincos import SINCOS_LIMIT, sincos_small
+from .libm_sincos import fma as _fma
 from .models import barge_accel, crane_accel_sc
 from .parallel import serial_work, source_key
 from .rng import normal_draw
@@ -459,33 +460,6 @@ def _make_tile(n_rows: int, n_vectors: int):
     return tile
 
 
-def _make_fma():
-    """A numba intrinsic ``fma(x, y, z)`` of three float64: x y + z rounded once.
-
-    It emits ``llvm.fma.f64``, IEEE-754 fusedMultiplyAdd, which LLVM must keep fused: a
-    ``vfmadd`` where the CPU has FMA, a correctly rounded library call where it has not,
-    so the bits are the same on every machine.  (``llvm.fmuladd``, what fast-math
-    contraction produces, may be fused or not at the compiler's choice.)
-    """
-    from numba import types
-    from numba.extending import intrinsic
-
-    f64 = types.float64
-
-    @intrinsic
-    def fma(typingctx, x, y, z):
-        if not all(a == f64 for a in (x, y, z)):
-            return None
-
-        def codegen(context, builder, signature, args):
-            return builder.fma(*args)
-
-        return f64(f64, f64, f64), codegen
-
-    return fma
-
-
-_fma = _make_fma()
 _tile_rows = _make_tile(TILE_ROWS, TILE_VECTORS)
 _tile_row = _make_tile(1, TILE_VECTORS)
 
@@ -503,8 +477,8 @@ def jonswap_force(t, cs, sn, j, ca, cb, b):
     t + sum_k ca[k, b] cs[j, k] - cb[k, b] sn[j, k], summed as every kernel sums it (the
     register tiles of :func:`_make_tile` lane by lane): in harmonic order, in groups of
     :func:`_group_size` harmonics, within a group p = fma(a_k, c, p), p = fma(-b_k, s, p)
-    from p = 0 (:func:`_make_fma`), o = o + p from o = 0, then t + o.  The remainder loop
-    of :func:`_wave_forces` and the rare-event given-noise integrators
+    from p = 0 (:func:`offshore_gym.libm_sincos.fma`), o = o + p from o = 0, then t + o.
+    The remainder loop of :func:`_wave_forces` and the rare-event given-noise integrators
     (``analysis/rare/kernels.py``) call it, so their forces are bitwise the kernels'.
     """
     nh = ca.shape[0]
@@ -525,13 +499,13 @@ def _wave_forces(table, j0, first, n_half, stride, cs, sn, ca, cb, out):
 
     Each value is a function of (j, the path's coefficients) alone, summed in harmonic
     order in groups of :func:`_group_size` harmonics, one fused multiply-add per product
-    (:func:`_make_fma`): within a group p = fma(a_k, c, p), p = fma(-b_k, s, p) from
-    p = 0, then o = o + p from o = 0, and table[j] + o.  So the bits are the same
-    whatever the chunking of the steps or the blocking of the paths.  The paths in whole
-    tiles of :data:`TILE_PATHS` go through the register tiles of :func:`_make_tile`
-    (:data:`TILE_ROWS` half steps at a time, then one at a time); the last
-    ``nb % TILE_PATHS`` paths through :func:`jonswap_force`, the same arithmetic.
-    Measured on this machine (one thread, 64 harmonics, 256 paths): 3.9 ns per
+    (:func:`offshore_gym.libm_sincos.fma`): within a group p = fma(a_k, c, p),
+    p = fma(-b_k, s, p) from p = 0, then o = o + p from o = 0, and table[j] + o.  So the
+    bits are the same whatever the chunking of the steps or the blocking of the paths.
+    The paths in whole tiles of :data:`TILE_PATHS` go through the register tiles of
+    :func:`_make_tile` (:data:`TILE_ROWS` half steps at a time, then one at a time); the
+    last ``nb % TILE_PATHS`` paths through :func:`jonswap_force`, the same arithmetic.
+    Measured on the AVX-512 Xeon (one thread, 64 harmonics, 256 paths): 3.9 ns per
     path-evaluation, against 5.0 ns for the unfused form of the same tiles (issue 16).
     """
     nb = out.shape[1]

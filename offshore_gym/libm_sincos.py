@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 from numba import njit
 
-__all__ = ["SINCOS_LIMIT", "sincos_small"]
+__all__ = ["SINCOS_LIMIT", "TABLE_PATH", "fma", "sincos_small"]
 
 #: |x| below which :func:`sincos_small` gives the library's bits (glibc's branch bound
 #: 0x3feb6000 on the high word).
@@ -71,6 +71,14 @@ _CS6 = float.fromhex("0x1.6c16bedd9e239p-10")
 
 
 def _make_fma():
+    """A numba intrinsic ``fma(x, y, z)`` of three float64: x y + z rounded once.
+
+    It emits ``llvm.fma.f64``, IEEE-754 fusedMultiplyAdd, which LLVM must keep fused: a
+    ``vfmadd`` where the CPU has FMA, a correctly rounded library call where it has not,
+    so the bits are the same on every machine.  (``llvm.fmuladd``, what fast-math
+    contraction produces, may be fused or not at the compiler's choice.)  The JONSWAP sum
+    of :mod:`offshore_gym.integrators` uses it too.
+    """
     from numba import types
     from numba.extending import intrinsic
 
@@ -89,7 +97,8 @@ def _make_fma():
     return fma
 
 
-_fma = _make_fma()
+fma = _make_fma()
+_fma = fma
 
 
 @njit(cache=True, inline="always")

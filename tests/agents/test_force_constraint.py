@@ -8,30 +8,28 @@ import gymnasium
 import numpy as np
 import pytest
 from stable_baselines3.common.logger import configure
-from stable_baselines3.common.vec_env import VecEnv
 
 from agents.learners import CostPenaltyVecEnv, PPOLagrangian
+
+try:  # tests/agents as a package or as a rootdir-relative folder
+    from ._scripted import ScriptedVecEnv
+except ImportError:
+    from _scripted import ScriptedVecEnv
 
 ENV_ID = "OffshoreCraneMismatch-v1"
 
 
-class ScriptedForces(VecEnv):
+class ScriptedForces(ScriptedVecEnv):
     """Two envs: step t returns reward -1, cost ``costs[t]``, thrust ``thrust[t]`` (N) and
     surge ``x[t]`` (m, X_eq = 2 m); no episode ends."""
 
     X_EQ = 2.0
+    ATTRS = {"x_eq": X_EQ}
 
     def __init__(self, costs, thrust, x):
-        box = gymnasium.spaces.Box(-1.0, 1.0, (1,), np.float32)
-        super().__init__(2, box, box)
+        super().__init__()
         self.costs, self.thrust, self.x = map(np.asarray, (costs, thrust, x))
         self.t = 0
-
-    def reset(self):
-        return np.zeros((2, 1), np.float32)
-
-    def step_async(self, actions):
-        pass
 
     def step_wait(self):
         t = self.t % len(self.costs)
@@ -39,21 +37,6 @@ class ScriptedForces(VecEnv):
         infos = [{"cost": float(self.costs[t, j]), "forces": np.array([self.thrust[t, j], 0.0]),
                   "state": np.array([self.x[t, j], 0.0, 0.0, 0.0])} for j in range(2)]
         return np.zeros((2, 1), np.float32), -np.ones(2, np.float32), np.zeros(2, bool), infos
-
-    def close(self):
-        pass
-
-    def get_attr(self, name, indices=None):
-        return [self.X_EQ if name == "x_eq" else None] * 2
-
-    def set_attr(self, name, value, indices=None):
-        pass
-
-    def env_method(self, *args, **kwargs):
-        return [None, None]
-
-    def env_is_wrapped(self, wrapper_class, indices=None):
-        return [False, False]
 
 
 def _scripted(n=6, seed=0):

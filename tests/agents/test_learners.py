@@ -8,48 +8,30 @@ import json
 import gymnasium
 import numpy as np
 import pytest
-from stable_baselines3.common.vec_env import VecEnv
 
 from agents.learners import CostPenaltyVecEnv, PPOLagrangian, check_budget, load_policy
 from agents.learners.train import train_learner
 
+try:  # tests/agents as a package or as a rootdir-relative folder
+    from ._scripted import ScriptedVecEnv
+except ImportError:
+    from _scripted import ScriptedVecEnv
+
 TASK_ID = "OffshoreCraneLimitedTagline-v1"
 
 
-class ScriptedCosts(VecEnv):
+class ScriptedCosts(ScriptedVecEnv):
     """Two envs whose step t returns reward -1 and the scripted costs / dones of row t."""
 
     def __init__(self, costs, dones):
-        box = gymnasium.spaces.Box(-1.0, 1.0, (1,), np.float32)
-        super().__init__(2, box, box)
+        super().__init__()
         self.costs, self.dones, self.t = np.asarray(costs), np.asarray(dones), 0
-
-    def reset(self):
-        return np.zeros((2, 1), np.float32)
-
-    def step_async(self, actions):
-        pass
 
     def step_wait(self):
         c, d = self.costs[self.t], self.dones[self.t]
         self.t += 1
         return (np.zeros((2, 1), np.float32), -np.ones(2, np.float32), d.astype(bool),
                 [{"cost": float(ci)} for ci in c])
-
-    def close(self):
-        pass
-
-    def get_attr(self, name, indices=None):
-        return [None, None]
-
-    def set_attr(self, name, value, indices=None):
-        pass
-
-    def env_method(self, *args, **kwargs):
-        return [None, None]
-
-    def env_is_wrapped(self, wrapper_class, indices=None):
-        return [False, False]
 
 
 @pytest.mark.parametrize("bad", [0.0, -0.1, 1.5, float("nan")])
