@@ -44,8 +44,9 @@ and step the kernel first fills a buffer with the normals (the same
 ``normal_draw(stream, k)`` values as before), then runs the scheme over the block in a
 loop without branches, which the compiler turns into packed (SIMD) arithmetic.  The
 crane's blocks are :data:`CBLOCK` paths, and each of its stages is two loops: the sines
-and cosines of alpha (one ``sincos`` call of the math library per path, the same values),
-then the rest of the rates; its kernels are built with ``error_model="numpy"`` so that
+and cosines of alpha (:func:`offshore_gym.libm_sincos.sincos_small`: the math library's
+bits without a call, vectorized; the library itself for |alpha| >= 0.855), then the rest
+of the rates; its kernels are built with ``error_model="numpy"`` so that
 no division-by-zero test keeps the per-path divisions out of SIMD (the divisors are
 positive).  Every operation of a path is the same as in the straightforward form (kept in
 ``tests/core/_reference_kernels.py``; the tests require bitwise-equal arrays), so results
