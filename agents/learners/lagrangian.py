@@ -118,6 +118,12 @@ def empirical_cvar(z: Any, level: float) -> tuple[float, float]:
     return nu, nu + float(np.mean(np.maximum(z - nu, 0.0))) / (1.0 - level)
 
 
+def _excess_rise(old: np.ndarray, new: np.ndarray, nu: float) -> np.ndarray:
+    """(new - nu)^+ - (old - nu)^+: the step's rise of the Rockafellar-Uryasev excess of a
+    running maximum, which telescopes to the episode's (Z - nu)^+."""
+    return np.maximum(new - nu, 0.0) - np.maximum(old - nu, 0.0)
+
+
 class CostPenaltyVecEnv(VecEnvWrapper):
     """Reward r' = (r - lambda c) / (1 + lambda) with c the constraint's per-step cost.
 
@@ -181,8 +187,7 @@ class CostPenaltyVecEnv(VecEnvWrapper):
             alpha = np.array([abs(float(i["state"][2])) for i in infos])
             new = np.where(self._steps > self.cost_start, np.maximum(self._max, alpha),
                            self._max)
-            cost = (np.maximum(new - self.nu, 0.0) - np.maximum(self._max - self.nu, 0.0)) / (
-                1.0 - self.cvar_level)
+            cost = _excess_rise(self._max, new, self.nu) / (1.0 - self.cvar_level)
             self._max = new
         else:
             cost = raw
@@ -219,8 +224,7 @@ class CostPenaltyVecEnv(VecEnvWrapper):
             elif name == "surge_cvar":
                 x = np.abs(np.array([float(i["state"][0]) for i in infos]) - self._x_eq)
                 new = np.where(scored, np.maximum(self._xmax, x), self._xmax)
-                out[name] = (np.maximum(new - self.x_nu, 0.0)
-                             - np.maximum(self._xmax - self.x_nu, 0.0)) / (
+                out[name] = _excess_rise(self._xmax, new, self.x_nu) / (
                     (1.0 - self.cvar_level) * budget)
                 self._xmax = new
                 continue
