@@ -1,14 +1,19 @@
-"""Closed-loop risk estimators against Monte Carlo truth on held-out LimitedTagline states.
+"""Closed-loop risk estimators against Monte Carlo truth on held-out states of a suite task.
 
-Policy: the tuned LQR + feedforward of the suite measurements (R x 3, velocity weights of Q
-x 0.1; /tmp/suite_explore findings, LimitedTagline).  Event: info["cost"] = 1 at one of
+Task: ``--task`` (default LimitedTagline: ``OffshoreCrane-v0`` with its 250 kN tagline and
+white noise sigma = 0.08, as the README's first calibration; Irregular and Swell: their
+registered ids, a JONSWAP sea, for which the closed-loop LSL is run with both orders of its
+fitted sea filter, :mod:`analysis.risk.sea_filter`).
+Policy: the tuned LQR + feedforward (LimitedTagline: R x 3, velocity weights of Q x 0.1, the
+suite measurements; other tasks: :func:`agents.learners.residual.base_controller`), or a
+PPO zip (``--ppo``).  Event: info["cost"] = 1 at one of
 the next ceil(h / T_c) control steps, h = ``--horizon`` (default 30 s, a wave group).
 
 Estimators: the closed-loop LSL (:class:`analysis.risk.closed_loop.ClosedLoopLSL`, Rice
 and peak forms), the safety critic (:class:`agents.safety_critic.SafetyCritic`) trained on
-rollouts of the same policy from other seeds, and today's uncontrolled estimators: the
-shipped :class:`analysis.risk.RiskTable` (2 s, default sea) and
-:class:`analysis.risk.LSLRiskEstimator` (2 s, the task's sea).
+rollouts of the same policy from other seeds (``--critic-envs 0`` skips it), and today's
+uncontrolled estimators: the shipped :class:`analysis.risk.RiskTable` (2 s, default sea) and
+:class:`analysis.risk.LSLRiskEstimator` (2 s, the task's sea; white-noise seas only).
 
 Truth: :func:`analysis.risk.closed_loop.closed_loop_monte_carlo`, ``--clones`` clones per
 state.  Metrics: Brier score on all states and on the uncertain ones (0.05 < q < 0.95) -- against
@@ -22,7 +27,9 @@ A PPO policy is linearized by the analytic batched MLP Jacobian
 :func:`agents.learners.closed_loop_risk.torch_policy_of`); ``--jacobian torch-func`` uses
 ``torch.func.vmap(jacrev)`` instead (the earlier path, for the cost comparison).
 
-Usage: ``python benchmarks/bench_closed_loop_risk.py --out results/closed_loop_risk``.
+Usage: ``python benchmarks/bench_closed_loop_risk.py --out results/closed_loop_risk``;
+``--task Irregular --ppo agents/policies/ppo_Irregular_s2.zip`` for a shipped PPO on the
+JONSWAP task.
 """
 
 from __future__ import annotations
@@ -43,9 +50,8 @@ from analysis.risk import TABLE_PATH, LSLRiskEstimator, RiskTable, auc
 from analysis.risk.calibration import held_out_observations, reliability_curve
 from analysis.risk.closed_loop import ClosedLoopLSL, LinearFeedback, closed_loop_monte_carlo
 
-ENV_ID = "OffshoreCrane-v0"
 # LimitedTagline (offshore_gym/envs/tasks.py): 250 kN tagline, white noise sigma = 0.08
-TASK_KWARGS = {"max_tagline": 2.5e5, "sigma": 0.08}
+LIMITED = ("OffshoreCrane-v0", {"max_tagline": 2.5e5, "sigma": 0.08})
 
 
 def tuned_lqr_ff(env: object) -> LQRController:
@@ -72,6 +78,8 @@ def cost_per_state(fn: object, obs: np.ndarray, repeat: int) -> dict[str, float]
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--task", default="LimitedTagline",
+                    help="suite task name (LimitedTagline, Irregular, Swell, ...)")
     ap.add_argument("--horizon", type=float, default=30.0)
     ap.add_argument("--clones", type=int, default=256)
     ap.add_argument("--held-out-envs", type=int, default=24)
@@ -84,11 +92,23 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=Path("results/closed_loop_risk"))
     args = ap.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
-    env = gymnasium.make(ENV_ID, **TASK_KWARGS)
+    if args.task == "LimitedTagline":
+        env_id, task_kwargs = LIMITED
+    else:
+        from offshore_gym.envs.tasks import get_task
+
+        env_id, task_kwargs = get_task(args.task).id, {}
+    env = gymnasium.make(env_id, **task_kwargs)
     task = env.unwrapped.task
+    jonswap = task.forcing.noise == "jonswap"
     if args.ppo is None:
-        ctrl = tuned_lqr_ff(env)
-        policy = LinearFeedback(ctrl.K, ctrl.K_w)
+        if args.task == "LimitedTagline":
+            ctrl = tuned_lqr_ff(env)
+        else:
+            from agents.learners.residual import base_controller
+
+            ctrl = base_controller(env_id, "lqr_ff")[0]
+        policy = LinearFeedback(ctrl.K, ctrl.K_w if ctrl.feedforward else None)
         label = "LQR+ff"
     else:
         from stable_baselines3 import PPO
@@ -99,18 +119,22 @@ def main() -> None:
                                         analytic=args.jacobian == "analytic")
         label = f"PPO {args.ppo.stem}"
 
-    t0 = time.perf_counter()
-    data = rollout_dataset(ENV_ID, ctrl, args.horizon, n_envs=args.critic_envs, n_steps=800,
-                           seed=1000, **TASK_KWARGS)
-    critic = SafetyCritic(observation_scale(task), seed=0)
-    fit = critic.fit(data["obs"], data["label"], data["episode"])
-    t_critic = time.perf_counter() - t0
-    print(f"critic: {fit} ({data['label'].mean():.3f} positive, {t_critic:.0f} s)", flush=True)
+    critic, fit, t_critic = None, None, 0.0
+    if args.critic_envs > 0:
+        t0 = time.perf_counter()
+        data = rollout_dataset(env_id, ctrl, args.horizon, n_envs=args.critic_envs,
+                               n_steps=800, seed=1000, **task_kwargs)
+        critic = SafetyCritic(observation_scale(task), seed=0)
+        fit = critic.fit(data["obs"], data["label"], data["episode"])
+        t_critic = time.perf_counter() - t0
+        print(f"critic: {fit} ({data['label'].mean():.3f} positive, {t_critic:.0f} s)",
+              flush=True)
 
-    obs = held_out_observations(ENV_ID, {"lqr_ff": ctrl}, n_envs=args.held_out_envs,
+    obs = held_out_observations(env_id, {"lqr_ff": ctrl}, n_envs=args.held_out_envs,
                                 n_steps=800, every=args.every, skip=100, seed=424242,
-                                **TASK_KWARGS)["lqr_ff"]
-    tag = "" if args.ppo is None else f"_{args.ppo.stem}"
+                                **task_kwargs)["lqr_ff"]
+    tag = ("" if args.task == "LimitedTagline" else f"_{args.task}") + (
+        "" if args.ppo is None else f"_{args.ppo.stem}")
     truth_file = args.out / f"truth_h{args.horizon:g}_m{args.clones}{tag}.npz"
     if truth_file.is_file() and np.load(truth_file)["obs"].shape == obs.shape:
         q = np.load(truth_file)["q"]
@@ -121,13 +145,17 @@ def main() -> None:
               f"{time.perf_counter() - t0:.0f} s", flush=True)
         np.savez(truth_file, obs=obs, q=q)
 
-    estimators = {
-        "closed-loop LSL (rice)": ClosedLoopLSL(env, policy, args.horizon, crossing="rice"),
-        "closed-loop LSL (peak)": ClosedLoopLSL(env, policy, args.horizon, crossing="peak"),
-        "safety critic": critic,
-        "uncontrolled table (shipped, 2 s)": RiskTable.load(TABLE_PATH),
-        "uncontrolled LSL (2 s)": LSLRiskEstimator(env),
-    }
+    estimators: dict[str, object] = {}
+    for order in (4, 2) if jonswap else (4,):
+        sfx = f", sea order {order}" if jonswap else ""
+        for crossing in ("rice", "peak"):
+            estimators[f"closed-loop LSL ({crossing}{sfx})"] = ClosedLoopLSL(
+                env, policy, args.horizon, crossing=crossing, sea_order=order)
+    if critic is not None:
+        estimators["safety critic"] = critic
+    estimators["uncontrolled table (shipped, 2 s)"] = RiskTable.load(TABLE_PATH)
+    if task.forcing.noise in ("none", "white"):
+        estimators["uncontrolled LSL (2 s)"] = LSLRiskEstimator(env)
     unc = (q > 0.05) & (q < 0.95)
     rows = {}
     for name, est in estimators.items():
@@ -149,7 +177,8 @@ def main() -> None:
               f"{rows[name]['mae_uncertain']:.3f} AUC {rows[name]['auc_q>0.5']:.3f} "
               f"cpu/state {cost['cpu_s_per_state'] * 1e3:.3f} ms wall "
               f"{cost['wall_s_per_state'] * 1e3:.3f} ms", flush=True)
-    summary = {"policy": label, "horizon": args.horizon, "clones": args.clones,
+    summary = {"task": args.task, "env_id": env_id, "policy": label,
+               "horizon": args.horizon, "clones": args.clones,
                "n_states": int(obs.shape[0]),
                "n_uncertain": int(unc.sum()), "truth_mean": float(q.mean()),
                "critic_fit": fit, "critic_seconds": t_critic, "estimators": rows,
@@ -175,7 +204,7 @@ def main() -> None:
         ax[k].set(xlabel="forecast probability", ylabel="Monte Carlo truth (bin mean)",
                   title=title)
     ax[0].legend(fontsize=7)
-    fig.suptitle(f"Closed-loop risk, LimitedTagline, {label}, h = {args.horizon:g} s")
+    fig.suptitle(f"Closed-loop risk, {args.task}, {label}, h = {args.horizon:g} s")
     fig.tight_layout()
     fig.savefig(args.out / f"reliability_h{args.horizon:g}{tag}.png", dpi=120)
 

@@ -95,7 +95,7 @@ class PolicyRisk:
 
     Parameters
     ----------
-    env : offshore env or Task (white-noise sea)
+    env : offshore env or Task (any sea: white, filtered or JONSWAP)
     horizon : float
         Seconds, > 0.
     **lsl : keyword arguments of :class:`~analysis.risk.closed_loop.ClosedLoopLSL`
@@ -136,7 +136,7 @@ class FixedPolicyRisk:
 
     Parameters
     ----------
-    env : offshore env or Task (white-noise sea)
+    env : offshore env or Task (any sea: white, filtered or JONSWAP)
     policy : :class:`~analysis.risk.closed_loop.LinearFeedback`
     horizon : float
         Seconds, > 0.
@@ -200,8 +200,10 @@ def closed_loop_risk(env_id: str, risk_policy: str = "lqr_ff",
     ------
     ValueError
         For a horizon <= 0, an unknown ``risk_policy``, a fixed ``risk_policy`` on an env
-        that is not a suite task with a tuned baseline, or a sea the closed-loop LSL does
-        not model (JONSWAP); each message names the argument and its value.
+        that is not a suite task with a tuned baseline, or an env the closed-loop LSL
+        cannot build on; each message names the argument and its value.  Every sea is
+        modelled: white noise directly, the shaping filter exactly, a JONSWAP sea by its
+        fitted filter (:mod:`analysis.risk.sea_filter`, e.g. Irregular and Swell).
     """
     import gymnasium as gym
 
@@ -231,7 +233,7 @@ def closed_loop_risk(env_id: str, risk_policy: str = "lqr_ff",
             settings = {"policy": risk_policy, "env_id": env_id,
                         **{k: v for k, v in info.items() if k != "kind"}}
         try:
-            if risk_policy == "self":  # the learner's weights come later: check the sea now
+            if risk_policy == "self":  # the learner's weights come later: check the env now
                 ClosedLoopLSL(task, policy, horizon)
                 return PolicyRisk(task, horizon)
             return FixedPolicyRisk(task, policy, horizon, settings)

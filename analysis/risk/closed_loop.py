@@ -21,7 +21,13 @@ interval, as in the env).  Two estimators:
   state is one Gaussian (known state: zero covariance), propagated by the Gaussian moment
   equations of :mod:`analysis.lsl.moments` (unscented cubature of
   :func:`~analysis.lsl.moments.cubature_rule`, the core's ``rhs`` / ``jacobian``) on the
-  state augmented with the held forces, y = (z, u_T, u_L), u' = 0 between control steps.
+  state augmented with the held forces and the sea's filter states, y = (z, u_T, u_L, s),
+  u' = 0 between control steps, s' = F s + G xi with the surge force f_e(t) + C . s
+  (:mod:`.sea_filter`: none for a white-noise sea, whose noise enters the mechanics
+  directly; the forcing's own two-state filter for ``"filtered"``, exactly; a fitted
+  order-2 or order-4 rational filter of the force spectrum for ``"jonswap"``, the
+  components' mean drift in the constant force).  The sea states start from their
+  stationary Gaussian N(0, P_s), independent of z: the sea is not in the observation.
   At each control step the policy is linearized at the component mean, v = v(mu) + J (z -
   mu) (exact for a linear feedback; an MLP through ``torch.func.jacrev`` batched with
   ``vmap``), and the clip of the action to [-1, 1] is linearized statistically under the
@@ -66,6 +72,7 @@ from offshore_gym.validators import check_choice, check_int, check_real
 
 from .closed_loop_kernels import advance_interval
 from .observations import check_observations, event_task, observations_to_states
+from .sea_filter import SEA_ORDERS, sea_filter
 
 __all__ = ["ClosedLoopLSL", "LinearFeedback", "PolicyOutputError", "TorchPolicy",
            "clip_moments", "closed_loop_monte_carlo", "horizon_steps", "policy_observations"]
@@ -116,7 +123,11 @@ def closed_loop_monte_carlo(env: Any, obs: Any, policy: Callable[[np.ndarray], A
     ``policy`` in the loop (batched over all clones of a phase group, actions clipped to
     [-1, 1] and held over each control interval, the env's simulator in between).  A clone
     counts if |X - X_eq| > x_c or |alpha| > alpha_c at one of the next n_h control steps;
-    a clone that counts stops being simulated (its outcome is decided).
+    a clone that counts stops being simulated (its outcome is decided).  The sea is not in
+    the observation, so each clone draws it afresh: new JONSWAP phases, or (``"filtered"``)
+    filter states from their stationary Gaussian N(0, P_s) of
+    :meth:`~analysis.risk.sea_filter.SeaFilter.stationary_covariance`, drawn from a
+    generator keyed by the group's noise key and the clone's index.
 
     Parameters
     ----------
@@ -151,6 +162,7 @@ def closed_loop_monte_carlo(env: Any, obs: Any, policy: Callable[[np.ndarray], A
         check_int("seed", seed, 0))
     rounded = np.round(phi, 6)
     counts = np.zeros(z0.shape[0])
+    sea = sea_filter(task.forcing, task.params) if task.forcing.noise == "filtered" else None
     per = max(1, batch // m)
     for ph in np.unique(rounded):
         sel = np.flatnonzero(rounded == ph)
@@ -158,16 +170,21 @@ def closed_loop_monte_carlo(env: Any, obs: Any, policy: Callable[[np.ndarray], A
         key = key_from_seed(rng)
         for j in range(0, sel.size, per):
             part = sel[j:j + per]
-            counts[part] = _clone_counts(task, z0[part], t0, n_h, m, policy, key, j * m)
+            counts[part] = _clone_counts(task, z0[part], t0, n_h, m, policy, key, j * m, sea)
     p = counts / m
     return p, np.sqrt(p * (1.0 - p) / m)
 
 
 def _clone_counts(task: Any, z0: np.ndarray, t0: float, n_h: int, m: int,
-                  policy: Callable[[np.ndarray], Any], key: np.uint64, path0: int) -> np.ndarray:
+                  policy: Callable[[np.ndarray], Any], key: np.uint64, path0: int,
+                  sea: Any = None) -> np.ndarray:
     sim, n = task.sim, task.n_mech
     z = np.zeros((z0.shape[0] * m, sim.n_states))
     z[:, :n] = np.repeat(z0, m, axis=0)
+    if sea is not None:  # stationary filter states, a stream per (key, first clone)
+        gen = np.random.default_rng([int(key), path0])
+        root = np.linalg.cholesky(sea.stationary_covariance())
+        z[:, n:] = gen.standard_normal((z.shape[0], sea.order)) @ root.T
     streams = path_streams(key, path0, z.shape[0])
     phases = sim.phases(key, path0, z.shape[0])
     bad = np.zeros(z.shape[0], dtype=np.int64)
@@ -326,7 +343,8 @@ class ClosedLoopLSL:
 
     Parameters
     ----------
-    env : offshore env (white-noise or noise-free sea) or its Task
+    env : offshore env or its Task
+        Any sea: none, white, filtered (exact) or JONSWAP (fitted filter, ``sea_order``).
     policy : object with ``linearize(obs) -> (v, J)``
         :class:`LinearFeedback`, :class:`TorchPolicy`, or any object of that form.
     horizon : float
@@ -340,43 +358,69 @@ class ClosedLoopLSL:
         reference (the same equations, batched arrays).
     crossing : {"rice", "peak"}
         How the instantaneous masses become the probability of any exceedance.
+    sea_order : {2, 4}
+        Order of the fitted JONSWAP filter (:func:`~analysis.risk.sea_filter.
+        fit_jonswap_filter`; ignored by the other seas).  Default 4, chosen by calibration
+        on Irregular (840 held-out states, 256 clones, h = 30 s; README "Closed-loop risk
+        calibration"): mean (p - q)^2 on the uncertain states 0.0027 (order 4) against
+        0.0083 (order 2) for the shipped PPO s2, 0.0023 against 0.0018 for the tuned
+        LQR+ff.  Order 4 fits the force spectrum at the pendulum frequency to +1 %, order 2
+        to -10 %.
 
     Notes
     -----
+    One Gaussian per state: where the risk comes from the sea rather than from the state
+    (Irregular under the tuned LQR+ff, truth 0.05-0.15 from a state at rest), the saturated
+    closed loop has heavier tails than a Gaussian and the forecast is low (measured: mean
+    0.032 against 0.076 on those states), though well ranked (AUC 0.88); where the state
+    decides (a load swinging out), it agrees with the truth to 0.015.
     The event is checked at the control steps in the Monte Carlo truth; the Rice rate
     counts continuous-time crossings, so sway peaks between two steps 0.5 s apart count
     too (the sampled peak of an 11 s swing is within cos(0.57 x 0.25) = 0.99 of the true).
     """
 
     def __init__(self, env: Any, policy: Any, horizon: float, *, substeps: int = 1,
-                 crossing: str = "rice", kernel: bool = True) -> None:
+                 crossing: str = "rice", kernel: bool = True, sea_order: int = 4) -> None:
         task = event_task(env)
         if not hasattr(policy, "linearize"):
             raise TypeError("policy must have linearize(obs) -> (v, J) (LinearFeedback, "
                             f"TorchPolicy), got {type(policy).__name__}")
         self.task, self.policy = task, policy
-        self.eps = check_model(task.params, task.forcing, None)
+        f = task.forcing
+        self.sea_order = check_choice("sea_order", sea_order, SEA_ORDERS)
+        if f.noise in ("none", "white"):
+            self.eps = check_model(task.params, f, None)
+        else:  # the noise drives the sea's filter, not the mechanics
+            self.eps = 0.0
+        #: The sea's filter (:class:`~analysis.risk.sea_filter.SeaFilter`), None for white noise.
+        self.sea = sea_filter(f, task.params, self.sea_order)
+        m = 0 if self.sea is None else self.sea.order
+        self._m = m
+        self._sea = np.zeros((0, 2)) if self.sea is None else self.sea.packed()
+        self._sea_cov = np.zeros((0, 0)) if self.sea is None else self.sea.stationary_covariance()
         self.horizon = check_real("horizon", horizon, 0.0, low_open=True)
         self.n_h = horizon_steps(task, horizon)
         self.substeps = check_int("substeps", substeps, 1)
         self.crossing = check_choice("crossing", crossing, ("rice", "peak"))
         self.kernel = bool(kernel)
-        f = task.forcing
         self._p = pack_params(task.params)
         self._wave = np.array([f.wave_amplitude * f.k_r, f.wave_amplitude * f.k_i, f.omega,
-                               f.mean_force])
+                               f.total_mean_force(task.params)])
         n = task.n_mech
         self._n = n
-        self._rule = cubature_rule("unscented", n + 2)
-        # coordinates scaled by the reference scales (m, rad, m/s, rad/s) and the largest
-        # forces (N) before the square root of the covariance
+        # the cubature runs over (z, u) and, with a sea filter, its force C . s
+        self._rule = cubature_rule("unscented", n + 2 + (m > 0))
+        # coordinates scaled by the reference scales (m, rad, m/s, rad/s), the largest
+        # forces (N) and the sea force's standard deviation before the covariance's root
+        extra = [] if m == 0 else [math.sqrt(self.sea.force_variance())]
         self._scale = np.concatenate([task.reference_scale,
-                                      np.max(np.abs(task.B_force), axis=1)])
+                                      _force_scale(task.B_force), extra])
         self._col_a = task.alpha_col
 
     def __repr__(self) -> str:
+        sea = "white" if self.sea is None else self.sea.kind
         return (f"ClosedLoopLSL(horizon={self.horizon:g}, substeps={self.substeps}, "
-                f"crossing={self.crossing!r}, policy={self.policy!r})")
+                f"crossing={self.crossing!r}, sea={sea!r}, policy={self.policy!r})")
 
     def __call__(self, obs: Any) -> np.ndarray:
         """Risk (N,) of observations (N, obs_dim)."""
@@ -384,25 +428,33 @@ class ClosedLoopLSL:
 
     def profile(self, obs: Any) -> dict[str, np.ndarray]:
         """The risk with its parts: ``risk``, ``peak`` (max_t p(t)), ``crossings``
-        (Lambda), and the mean path ``mean`` (n_h + 1, N, n_mech) at the control steps."""
+        (Lambda), the mean path ``mean`` and standard deviations ``std`` (n_h + 1, N,
+        n_mech) of the state at the control steps, and ``sea_force_std`` (n_h + 1, N), the
+        standard deviation of the sea filter's force C . s (zeros for a white-noise sea)."""
         task = self.task
         obs = check_observations(task, obs)
         z0, phi = observations_to_states(task, obs)
-        big, n = obs.shape[0], self._n
-        mu = z0.copy()
-        cov = np.zeros((big, n, n))
+        big, n, m = obs.shape[0], self._n, self._m
+        # the carried state x = (z, s): z known, s ~ N(0, P_s) independent of z
+        mu = np.concatenate([z0, np.zeros((big, m))], axis=1)
+        cov = np.zeros((big, n + m, n + m))
+        cov[:, n:, n:] = self._sea_cov
         t = phi / task.omega
         t_c = task.control_interval
         h = t_c / self.substeps
-        peak = self._start_outside(mu)
+        peak = self._start_outside(z0)
         lam = np.zeros(big)
-        means = [mu.copy()]
-        _, rate_prev = self._masses(mu, cov)
+        means, stds = [z0.copy()], [np.zeros_like(z0)]
+        c_sea = self._sea[:, m + 1]
+        sea_std = [np.sqrt(np.maximum(np.einsum("a,nab,b->n", c_sea, cov[:, n:, n:], c_sea),
+                                      0.0))]
+        _, rate_prev = self._masses(z0, cov[:, :n, :n])
         for _k in range(self.n_h):
             y_mu, y_cov = self._hold(mu, cov, t)
             if self.kernel:
                 bad = advance_interval(y_mu, y_cov, t, h, self.substeps, self._p, self._wave,
-                                       self.eps, self._rule[0], self._rule[1], self._scale)
+                                       self.eps, self._sea, self._rule[0], self._rule[1],
+                                       self._scale)
                 if bad >= 0:
                     raise FloatingPointError(f"ClosedLoopLSL: the Gaussian of observation {bad} "
                                              "became non-finite")
@@ -413,15 +465,20 @@ class ClosedLoopLSL:
             p, rate = self._masses(y_mu[:, :n], y_cov[:, :n, :n])
             lam += 0.5 * t_c * (rate + rate_prev)
             rate_prev = rate
-            mu, cov = y_mu[:, :n].copy(), y_cov[:, :n, :n].copy()
+            keep = np.r_[0:n, n + 2:n + 2 + m]  # drop the held forces
+            mu, cov = y_mu[:, keep], y_cov[:, keep][:, :, keep]
             if not (np.all(np.isfinite(mu)) and np.all(np.isfinite(cov))):
                 raise FloatingPointError("ClosedLoopLSL: a Gaussian became non-finite")
             np.maximum(peak, p, out=peak)
-            means.append(mu.copy())
+            means.append(mu[:, :n].copy())
+            stds.append(np.sqrt(np.maximum(np.einsum("nii->ni", cov[:, :n, :n]), 0.0)))
+            sea_std.append(np.sqrt(np.maximum(
+                np.einsum("a,nab,b->n", c_sea, cov[:, n:, n:], c_sea), 0.0)))
         rice = np.maximum(peak, 1.0 - np.exp(-lam))
         risk = rice if self.crossing == "rice" else peak
         return {"risk": np.clip(risk, 0.0, 1.0), "peak": peak, "crossings": lam,
-                "mean": np.stack(means)}
+                "mean": np.stack(means), "std": np.stack(stds),
+                "sea_force_std": np.stack(sea_std)}
 
     def _start_outside(self, z: np.ndarray) -> np.ndarray:
         task = self.task
@@ -448,17 +505,18 @@ class ClosedLoopLSL:
 
     def _hold(self, mu: np.ndarray, cov: np.ndarray,
               t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The augmented Gaussian (z, u) at a control step: the policy linearized at the
-        mean, its clip linearized statistically (module docstring)."""
+        """The augmented Gaussian (z, u, s) of the carried one (z, s) at a control step: the
+        policy linearized at the mean, its clip linearized statistically (module
+        docstring); the policy sees z only."""
         task = self.task
-        n = self._n
-        obs = policy_observations(task, mu, t)
+        n, m = self._n, self._m
+        obs = policy_observations(task, mu[:, :n], t)
         v, jac_user = self.policy.linearize(obs)
         v = np.asarray(v, dtype=np.float64).reshape(mu.shape[0], task.n_act)
         jac_user = np.asarray(jac_user, dtype=np.float64)
         if not (np.all(np.isfinite(v)) and np.all(np.isfinite(jac_user))):
             raise PolicyOutputError("policy returned a non-finite action or Jacobian")
-        jac = np.empty_like(jac_user)  # d v / d z in the kernel order
+        jac = np.zeros((mu.shape[0], task.n_act, n + m))  # d v / d (z, s), kernel order
         jac[:, :, task.obs_index] = jac_user
         pj = cov @ np.swapaxes(jac, 1, 2)  # Cov(z, v) (N, n, n_act)
         s2 = np.einsum("nai,nia->na", jac, pj)
@@ -469,37 +527,55 @@ class ClosedLoopLSL:
         cov_aa = g @ cov @ np.swapaxes(g, 1, 2)
         resid = np.maximum(var_a - np.einsum("naa->na", cov_aa), 0.0)
         cov_aa = cov_aa + resid[:, :, None] * np.eye(task.n_act)
-        y_mu = np.concatenate([mu, mean_a @ bf.T], axis=1)
-        y_cov = np.zeros((mu.shape[0], n + 2, n + 2))
-        y_cov[:, :n, :n] = cov
-        y_cov[:, :n, n:] = cov_za @ bf.T
-        y_cov[:, n:, :n] = np.swapaxes(y_cov[:, :n, n:], 1, 2)
-        y_cov[:, n:, n:] = bf @ cov_aa @ bf.T
+        y_mu = np.concatenate([mu[:, :n], mean_a @ bf.T, mu[:, n:]], axis=1)
+        x = np.r_[0:n, n + 2:n + 2 + m]  # (z, s) inside y
+        y_cov = np.zeros((mu.shape[0], n + 2 + m, n + 2 + m))
+        y_cov[:, x[:, None], x[None, :]] = cov
+        cross = cov_za @ bf.T  # Cov((z, s), u)
+        y_cov[:, x, n:n + 2] = cross
+        y_cov[:, n:n + 2, x] = np.swapaxes(cross, 1, 2)
+        y_cov[:, n:n + 2, n:n + 2] = bf @ cov_aa @ bf.T
         return y_mu, y_cov
 
     def _rates(self, y_mu: np.ndarray, y_cov: np.ndarray,
                t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """d mu/dt, dP/dt of the augmented Gaussians (u' = 0; noise on the surge force)."""
+        """d mu/dt, dP/dt of the augmented Gaussians y = (z, u, s) (u' = 0; white noise on
+        the surge force, or the sea's filter; the cubature over (z, u, C . s), as the
+        kernel's)."""
         task = self.task
-        n = self._n
+        n, m = self._n, self._m
         big, d = y_mu.shape
         nodes, wts = self._rule
-        root = _psd_root(y_cov, self._scale)
-        pts = y_mu[:, None, :] + nodes @ np.swapaxes(root, 1, 2)  # (N, q, d)
-        flat = pts.reshape(-1, d)
-        force = np.repeat(_wave(task.forcing, t), nodes.shape[0])
-        z, u = np.ascontiguousarray(flat[:, :n]), np.ascontiguousarray(flat[:, n:])
+        r = nodes.shape[1]
+        tmat = np.zeros((r, d))  # (z, u, C . s) = T y
+        tmat[:n + 2, :n + 2] = np.eye(n + 2)
+        if m:
+            f_sea, g_sea, c_sea = self._sea[:, :m], self._sea[:, m], self._sea[:, m + 1]
+            tmat[n + 2, n + 2:] = c_sea
+        root = _psd_root(tmat @ y_cov @ tmat.T, self._scale)
+        pts = (y_mu @ tmat.T)[:, None, :] + nodes @ np.swapaxes(root, 1, 2)  # (N, q, r)
+        q = nodes.shape[0]
+        flat = pts.reshape(-1, r)
+        force = np.repeat(_wave(task, t), q)
+        if m:
+            force = force + flat[:, n + 2]
+        z, u = np.ascontiguousarray(flat[:, :n]), np.ascontiguousarray(flat[:, n:n + 2])
         f = rhs(task.params, z, force, u).reshape(big, -1, n)
         jz, bmat = jacobian(task.params, z, force, u)
-        q = nodes.shape[0]
         dmu = np.zeros((big, d))
         dmu[:, :n] = wts @ f  # (N, n): the weights contract the cubature axis
         a = np.zeros((big, d, d))
         a[:, :n, :n] = np.tensordot(wts, jz.reshape(big, q, n, n), axes=([0], [1]))
-        a[:, :n, n:] = np.tensordot(wts, bmat[:, :, 1:].reshape(big, q, n, 2), axes=([0], [1]))
+        a[:, :n, n:n + 2] = np.tensordot(wts, bmat[:, :, 1:].reshape(big, q, n, 2),
+                                         axes=([0], [1]))
         gvec = bmat[:, :, 0].reshape(big, q, n)
         ggt = np.zeros((big, d, d))
         ggt[:, :n, :n] = self.eps**2 * (np.swapaxes(gvec, 1, 2) * wts) @ gvec
+        if m:
+            a[:, :n, n + 2:] = (wts @ gvec)[:, :, None] * c_sea[None, None, :]
+            a[:, n + 2:, n + 2:] = f_sea
+            ggt[:, n + 2:, n + 2:] = np.outer(g_sea, g_sea)
+            dmu[:, n + 2:] = y_mu[:, n + 2:] @ f_sea.T
         pa = a @ y_cov
         return dmu, pa + np.swapaxes(pa, 1, 2) + ggt
 
@@ -526,6 +602,16 @@ def _psd_root(cov: np.ndarray, scale: np.ndarray) -> np.ndarray:
     return out * scale[:, None]
 
 
-def _wave(forcing: Any, t: np.ndarray) -> np.ndarray:
-    """f_e(t) (N,) at the times t (N,): the harmonic force plus the regular wave's drift."""
-    return np.asarray(forcing.harmonic_force(np.asarray(t)), dtype=np.float64) + forcing.mean_force
+def _wave(task: Any, t: np.ndarray) -> np.ndarray:
+    """f_e(t) (N,) at the times t (N,): the harmonic force plus every constant force of the
+    sea (the regular wave's drift and a JONSWAP sea's, ``total_mean_force``)."""
+    f = task.forcing
+    return (np.asarray(f.harmonic_force(np.asarray(t)), dtype=np.float64)
+            + f.total_mean_force(task.params))
+
+
+def _force_scale(b_force: np.ndarray) -> np.ndarray:
+    """The largest force of each actuator channel (u_T, u_L), N; 1 N for a channel no action
+    reaches (the barge's tagline), whose held force stays exactly 0."""
+    s = np.max(np.abs(b_force), axis=1)
+    return np.where(s > 0.0, s, 1.0)

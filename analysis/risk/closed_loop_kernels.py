@@ -1,13 +1,23 @@
 """The numba kernel of :class:`analysis.risk.closed_loop.ClosedLoopLSL`: the moment equations
-of the state augmented with the held forces, y = (z, u_T, u_L), u' = 0, over one control
-interval, for a batch of Gaussians (one per observation).
+of the state augmented with the held forces and the sea's filter states,
+y = (z, u_T, u_L, s), u' = 0, s' = F s + G xi, over one control interval, for a batch of
+Gaussians (one per observation).
 
-Each RK4 stage takes the lower Cholesky factor of the covariance in coordinates scaled by
-the reference scales (:func:`analysis.lsl._kernels.chol_psd`: zero columns where singular,
-as the held forces make it), the cubature points mu + S xi, the core's ``_rhs_batch`` and
-``_jac_batch`` at those points, and forms d mu/dt = E[f], dP/dt = A P + P A^T + eps^2
-E[g g^T] with A = E[d f_aug / d y] = [[E df/dz, E df/du], [0, 0]] (the NumPy reference is
-``ClosedLoopLSL._rates``, compared in the tests).
+The surge force at a point is f_e(t) + C . s (:mod:`.sea_filter`; no s for a white-noise or
+noise-free sea).  The mechanics see s only through that scalar, so the cubature runs over
+the reduced Gaussian of r = (z, u, C . s) (dimension n + 3; n + 2 without a sea filter,
+as before): each RK4 stage takes the lower Cholesky factor of its covariance T P T^T in
+coordinates scaled by the reference scales (:func:`analysis.lsl._kernels.chol_psd`: zero
+columns where singular, as the held forces make it), the cubature points, the core's
+``_rhs_batch`` and ``_jac_batch`` at those points, and forms d mu/dt = E[f],
+dP/dt = A P + P A^T + Q with
+
+    A = [[E df/dz, E df/du, E[df/df_e] C^T], [0, 0, 0], [0, 0, F]],
+    Q = blockdiag(eps^2 E[g g^T], 0, G G^T)
+
+(g = df/df_e; eps the white-noise intensity, 0 with a sea filter).  The NumPy reference is
+``ClosedLoopLSL._rates``, compared in the tests.  ``sea`` packs [F | G | C] as (m, m + 2),
+(0, 2) without a filter: one signature for every sea.
 """
 
 from __future__ import annotations
@@ -31,33 +41,51 @@ _SOURCES = (models.__file__, lsl_kernels.__file__, __file__)
 
 @keyed_njit(_SOURCES, cache=True)
 def _stage(key):
-    def _stage(mu, cov, t, p, wave, eps, nodes, wts, scale, work, sc, chol, pts, zq, uq, fvec, f,
-               jac, bmat, dmu, dcov, amat):
+    def _stage(mu, cov, t, p, wave, eps, sea, nodes, wts, scale, work, sc, chol, pts, zq, uq,
+               fvec, f, jac, bmat, dmu, dcov, amat):
         _cache_tag = key  # noqa: F841  (a closure cell: part of numba's cache key)
         d = mu.shape[0]
-        n = d - 2
+        m = sea.shape[0]
+        n = d - 2 - m
+        r = nodes.shape[1]  # n + 2, or n + 3 with the sea's force C . s
         q = nodes.shape[0]
-        for i in range(d):
-            for j in range(d):
+        # the reduced mean and covariance of (z, u, C . s), in scaled coordinates
+        for i in range(n + 2):
+            for j in range(n + 2):
                 sc[i, j] = 0.5 * (cov[i, j] + cov[j, i]) / (scale[i] * scale[j])
+        fmean = 0.0
+        if m > 0:
+            for a in range(m):
+                fmean += sea[a, m + 1] * mu[n + 2 + a]
+            for i in range(n + 2):
+                s = 0.0
+                for a in range(m):
+                    s += sea[a, m + 1] * 0.5 * (cov[n + 2 + a, i] + cov[i, n + 2 + a])
+                sc[n + 2, i] = s / (scale[n + 2] * scale[i])
+                sc[i, n + 2] = sc[n + 2, i]
+            s = 0.0
+            for a in range(m):
+                for b in range(m):
+                    s += sea[a, m + 1] * cov[n + 2 + a, n + 2 + b] * sea[b, m + 1]
+            sc[n + 2, n + 2] = s / (scale[n + 2] * scale[n + 2])
         chol_psd(sc, chol)
         force = wave[0] * math.cos(wave[2] * t) + wave[1] * math.sin(wave[2] * t) + wave[3]
         for k in range(q):
-            for i in range(d):
+            for i in range(r):
                 s = 0.0
                 for j in range(i + 1):
                     s += chol[i, j] * nodes[k, j]
-                pts[k, i] = mu[i] + scale[i] * s
+                pts[k, i] = (mu[i] if i < n + 2 else fmean) + scale[i] * s
             for i in range(n):
                 zq[k, i] = pts[k, i]
             uq[k, 0] = pts[k, n]
             uq[k, 1] = pts[k, n + 1]
-            fvec[k] = force
+            fvec[k] = force + (pts[k, n + 2] if m > 0 else 0.0)
         _rhs_batch(zq, fvec, uq, p, f)
         _jac_batch(zq, fvec, uq, p, jac, bmat)
         dmu[:] = 0.0
         amat[:, :] = 0.0
-        work[:, :] = 0.0  # eps^2 E[g g^T]
+        work[:, :] = 0.0  # Q
         e2 = eps * eps
         for k in range(q):
             w = wts[k]
@@ -69,24 +97,35 @@ def _stage(key):
                     work[i, j] += gi * bmat[k, j, 0]
                 amat[i, n] += w * bmat[k, i, 1]
                 amat[i, n + 1] += w * bmat[k, i, 2]
+                for a in range(m):
+                    amat[i, n + 2 + a] += w * bmat[k, i, 0] * sea[a, m + 1]
+        for a in range(m):
+            for b in range(m):
+                amat[n + 2 + a, n + 2 + b] = sea[a, b]
+                work[n + 2 + a, n + 2 + b] = sea[a, m] * sea[b, m]
+            s = 0.0
+            for b in range(m):
+                s += sea[a, b] * mu[n + 2 + b]
+            dmu[n + 2 + a] = s
         lyapunov_rate(amat, cov, work, d, dcov)
     return _stage
 
 
 @keyed_njit(_SOURCES, cache=True)
 def advance_interval(key):
-    def advance_interval(y_mu, y_cov, t, h, n_sub, p, wave, eps, nodes, wts, scale):
+    def advance_interval(y_mu, y_cov, t, h, n_sub, p, wave, eps, sea, nodes, wts, scale):
         """RK4 over ``n_sub`` steps of ``h`` seconds of every augmented Gaussian (in place):
-        ``y_mu`` (N, d), ``y_cov`` (N, d, d), start times ``t`` (N,).  Returns the first row
-        that became non-finite, or -1."""
+        ``y_mu`` (N, d), ``y_cov`` (N, d, d), start times ``t`` (N,); ``sea`` (m, m + 2)
+        the filter [F | G | C].  Returns the first row that became non-finite, or -1."""
         _cache_tag = key  # noqa: F841  (a closure cell: part of numba's cache key)
         big, d = y_mu.shape
-        n = d - 2
-        q = nodes.shape[0]
+        m = sea.shape[0]
+        n = d - 2 - m
+        q, r = nodes.shape
         work = np.empty((d, d))
-        sc = np.empty((d, d))
-        chol = np.zeros((d, d))
-        pts = np.empty((q, d))
+        sc = np.empty((r, r))
+        chol = np.zeros((r, r))
+        pts = np.empty((q, r))
         zq = np.empty((q, n))
         uq = np.empty((q, 2))
         fvec = np.empty(q)
@@ -98,26 +137,27 @@ def advance_interval(key):
         kp = np.empty((4, d, d))
         mu_s = np.empty(d)
         cov_s = np.empty((d, d))
-        for r in range(big):
-            tt = t[r]
+        for row in range(big):
+            tt = t[row]
             for _s in range(n_sub):
                 for stage in range(4):
                     c = 0.0 if stage == 0 else (h if stage == 3 else 0.5 * h)
                     for i in range(d):
-                        mu_s[i] = y_mu[r, i] + (c * km[stage - 1, i] if stage else 0.0)
+                        mu_s[i] = y_mu[row, i] + (c * km[stage - 1, i] if stage else 0.0)
                         for j in range(d):
-                            cov_s[i, j] = y_cov[r, i, j] + (c * kp[stage - 1, i, j] if stage
-                                                            else 0.0)
-                    _stage(mu_s, cov_s, tt + c, p, wave, eps, nodes, wts, scale, work, sc, chol,
-                           pts, zq, uq, fvec, f, jac, bmat, km[stage], kp[stage], amat)
+                            cov_s[i, j] = y_cov[row, i, j] + (c * kp[stage - 1, i, j] if stage
+                                                              else 0.0)
+                    _stage(mu_s, cov_s, tt + c, p, wave, eps, sea, nodes, wts, scale, work, sc,
+                           chol, pts, zq, uq, fvec, f, jac, bmat, km[stage], kp[stage], amat)
                 for i in range(d):
-                    y_mu[r, i] += h / 6.0 * (km[0, i] + 2.0 * km[1, i] + 2.0 * km[2, i] + km[3, i])
+                    y_mu[row, i] += h / 6.0 * (km[0, i] + 2.0 * km[1, i] + 2.0 * km[2, i]
+                                               + km[3, i])
                     for j in range(d):
-                        y_cov[r, i, j] += h / 6.0 * (kp[0, i, j] + 2.0 * kp[1, i, j]
-                                                     + 2.0 * kp[2, i, j] + kp[3, i, j])
+                        y_cov[row, i, j] += h / 6.0 * (kp[0, i, j] + 2.0 * kp[1, i, j]
+                                                       + 2.0 * kp[2, i, j] + kp[3, i, j])
                 tt += h
             for i in range(d):
-                if not math.isfinite(y_mu[r, i]):
-                    return r
+                if not math.isfinite(y_mu[row, i]):
+                    return row
         return -1
     return advance_interval

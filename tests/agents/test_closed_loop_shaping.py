@@ -1,7 +1,8 @@
 """Closed-loop risk as reward shaping (issue 12): the potential form telescopes and equals
 r + gamma Phi(s') - Phi(s) with Phi = -kappa r_pi from ClosedLoopLSL under the task's fixed
 tuned LQR+ff; the penalty form is r - kappa r_pi(s); bad settings raise named errors; a
-tiny training run through ``run_training`` records the shaping it used."""
+tiny training run through ``run_training`` records the shaping it used; the JONSWAP task
+(Irregular) is shaped through its fitted sea filter, no longer refused."""
 
 from __future__ import annotations
 
@@ -133,8 +134,6 @@ def test_unknown_risk_policy_and_task_without_baseline():
         closed_loop_risk(TASK_ID, "mpc")
     with pytest.raises(ValueError, match="risk_policy='lqr_ff'.*'OffshoreCrane-v0' has none"):
         closed_loop_risk("OffshoreCrane-v0", "lqr_ff")
-    with pytest.raises(ValueError, match="OffshoreCraneIrregular-v1.*jonswap"):
-        closed_loop_risk("OffshoreCraneIrregular-v1", "lqr_ff")  # not a white-noise sea
     # the learner's own loop has no baseline to need, only a linearizable learner
     assert isinstance(closed_loop_risk("OffshoreCrane-v0", "self"), PolicyRisk)
     with pytest.raises(ValueError, match="risk_policy='self'.*'sac'"):
@@ -202,3 +201,37 @@ def test_tiny_run_with_the_learners_own_loop_from_the_yaml_mapping(tmp_path):
     assert rec["mode"] == "penalty" and rec["kappa"] == 2.0
     assert rec["closed_loop"] == {"risk": "closed_loop", "policy": "self", "horizon": 5.0}
     assert json.loads((out / "timing.json").read_text())[-1]["risk_calls"] > 0
+
+
+# --- the JONSWAP task (Irregular): the sea's fitted filter, no longer refused --------------------
+IRREGULAR = "OffshoreCraneIrregular-v1"
+
+
+def test_jonswap_task_gets_the_closed_loop_risk_of_its_fitted_sea():
+    risk = closed_loop_risk(IRREGULAR, "lqr_ff", 10.0)
+    assert isinstance(risk, FixedPolicyRisk) and risk.settings["task"] == "Irregular"
+    ctrl, _ = base_controller(IRREGULAR, "lqr_ff")
+    env = gym.make(IRREGULAR)
+    task = env.unwrapped.task
+    est = ClosedLoopLSL(task, LinearFeedback(ctrl.K, ctrl.K_w), 10.0)
+    env.close()
+    assert est.sea is not None and est.sea.kind == "jonswap-4"
+    obs, _ = gym.make(IRREGULAR).reset(seed=3)
+    obs = np.repeat(np.asarray(obs, np.float64)[None, :], 3, axis=0)
+    obs[:, 2] = [0.0, 0.06, 0.09]  # alpha: at rest, swinging, near the 0.1 rad limit
+    # the same estimator as one built here, and the risk grows with the sway
+    np.testing.assert_array_equal(risk(obs), est(obs))
+    assert np.all(np.diff(risk(obs)) > 0)
+    assert isinstance(closed_loop_risk(IRREGULAR, "self", 10.0), PolicyRisk)
+
+
+def test_tiny_jonswap_run_through_closed_loop_shaping(tmp_path):
+    out = tmp_path / "irregular"
+    res = run_training(TrainingConfig(env_id=IRREGULAR, out=out, timesteps=256, seed=3,
+                                      hyperparams=TINY, risk="closed_loop", kappa=5.0,
+                                      risk_horizon=5.0, eval_freq=10_000))
+    assert res.completed and res.timesteps == 256
+    rec = yaml.safe_load((out / "config.yml").read_text())["risk_shaping"]
+    assert rec["closed_loop"]["policy"] == "lqr_ff" and rec["closed_loop"]["horizon"] == 5.0
+    timing = json.loads((out / "timing.json").read_text())[-1]
+    assert timing["risk_states"] >= 256

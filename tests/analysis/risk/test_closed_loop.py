@@ -20,6 +20,9 @@ from analysis.risk.closed_loop import (
     closed_loop_monte_carlo,
     policy_observations,
 )
+from analysis.risk.sea_filter import _target, fit_jonswap_filter, sea_filter
+from offshore_gym.integrators import W_FK
+from offshore_gym.simulator import pack_forcing
 
 KW = {"max_tagline": 2.5e5, "sigma": 0.08}
 # a stabilising hand gain (user order X, X', alpha, alpha'): thruster on surge, tagline on sway
@@ -229,3 +232,146 @@ def test_mlp_policy_shapes_are_checked():
                   np.ones(6), 4)
     with pytest.raises(ValueError, match="activation"):
         MLPPolicy([(np.zeros((2, 6)), np.zeros(2))], "softsign", np.ones(6), 4)
+
+
+# --- filtered and JONSWAP seas (issue 12): the sea's filter appended to the Gaussian ------------
+IRREGULAR = "OffshoreCraneIrregular-v1"
+# the tuned LQR+ff of Irregular (agents.learners.residual.base_controller, gains copied; its
+# feedforward gain is 0: there is no regular wave)
+IRR_K = np.array([[0.31546248334777655, 2.5131492818609935, -3.8170242221119244,
+                   -3.1661019985277794],
+                  [0.08391242680329691, 0.3136379544301744, 18.915132705064902,
+                   44.87979373913353]])
+# the forcing's band-pass filter tuned near Irregular's sea (order-2 fit: omega_0 0.590 rad/s,
+# lambda 0.101, force std 2.06 MN), no regular wave
+FILTERED = {"wave_amplitude": 0.0, "noise": "filtered", "noise_intensity": 8.4e6,
+            "filter_frequency": 0.59, "filter_damping": 0.1}
+
+
+@pytest.fixture(scope="module")
+def irregular():
+    e = gymnasium.make(IRREGULAR)
+    yield e.unwrapped
+    e.close()
+
+
+@pytest.fixture(scope="module")
+def filtered():
+    from offshore_gym.forcing import WaveForcing
+
+    e = gymnasium.make("OffshoreCrane-v0", max_tagline=2.5e5, forcing=WaveForcing(**FILTERED))
+    yield e.unwrapped
+    e.close()
+
+
+def _free_clones(task, z0, t0, n_steps, m, seed, sea=None):
+    """(n_steps + 1, m, n_mech) states of m uncontrolled clones of z0 from t0 (fresh sea)."""
+    from offshore_gym.rng import key_from_seed, path_streams
+
+    sim, n = task.sim, task.n_mech
+    key = key_from_seed(np.random.default_rng(seed))
+    z = np.zeros((m, sim.n_states))
+    z[:, :n] = z0
+    if sea is not None:
+        root = np.linalg.cholesky(sea.stationary_covariance())
+        z[:, n:] = np.random.default_rng(seed + 1).standard_normal((m, sea.order)) @ root.T
+    streams, phases = path_streams(key, 0, m), sim.phases(key, 0, m)
+    out = [z[:, :n].copy()]
+    for k in range(n_steps):
+        sim.advance(z, step0=k * task.substeps, n_steps=task.substeps, streams=streams,
+                    u=np.zeros((m, 2)), phases=phases, bad=np.zeros(m, np.int64), t_start=t0)
+        out.append(z.copy())
+    return np.stack([o[:, :n] for o in out]), z
+
+
+def test_filtered_sea_is_the_forcings_own_filter(filtered):
+    task = filtered.task
+    f = task.forcing
+    sea = sea_filter(f, task.params)
+    eps, wf, lam = f.epsilon, f.filter_omega, f.filter_damping
+    # closed form of the stationary Lyapunov equation of w1' = w2, w2' = -wf^2 w1 - 2 lam wf
+    # w2 + eps xi: diag(eps^2 / (4 lam wf^3), eps^2 / (4 lam wf)); force K w2, K = 2 lam wf
+    exact = np.diag([eps**2 / (4 * lam * wf**3), eps**2 / (4 * lam * wf)])
+    np.testing.assert_allclose(sea.stationary_covariance(), exact, rtol=1e-10,
+                               atol=1e-12 * exact.max())
+    assert sea.force_variance() == pytest.approx(lam * wf * eps**2, rel=1e-10)
+    assert sea.C[1] == pack_forcing(f, task.params)[W_FK]
+    # the simulator's own filter keeps that stationary law: 20000 paths from N(0, P_s) over
+    # 20 s; a variance estimate of 20000 draws has relative s.e. sqrt(2 / 20000) = 1 %
+    _, z = _free_clones(task, task.z_eq, 0.0, 40, 20000, seed=8, sea=sea)
+    var = np.var(z[:, 4:6], axis=0)
+    np.testing.assert_allclose(var, np.diag(sea.stationary_covariance()), rtol=0.05)
+
+
+@pytest.mark.parametrize("order", [2, 4])
+def test_jonswap_filter_variance_and_spectrum(irregular, order):
+    task = irregular.task
+    f = task.forcing
+    sea = fit_jonswap_filter(f, task.params, order)
+    _, amp, _ = f.jonswap_components(task.params)
+    # the variance is matched exactly: the 64 components' sum F_k^2 / 2
+    assert sea.force_variance() == pytest.approx(0.5 * np.sum(amp**2), rel=1e-9)
+    # the spectrum integrates to that variance (S ~ omega^-2 (order 2) or omega^-4 above the
+    # peak: the tail beyond 60 omega_p holds < 0.5 % for order 2)
+    wp = 2 * np.pi / f.tp
+    w = np.linspace(1e-4, 60 * wp, 600_001)
+    assert np.trapezoid(sea.spectrum(w), w) == pytest.approx(sea.force_variance(), rel=0.006)
+    # near the pendulum (0.572 rad/s = the peak of this sea) the fit is within its stated
+    # accuracy (measured: order 4 +1 %, order 2 -10 %)
+    w_pend = np.array([0.572])
+    ratio = sea.spectrum(w_pend)[0] / _target(f, task.params, w_pend)[0]
+    assert abs(ratio - 1) < (0.03 if order == 4 else 0.15)
+    # the fitted peak sits at the target's peak frequency (within the 0.7 % grid step)
+    g = wp * np.linspace(0.3, 2.0, 1701)
+    assert g[np.argmax(sea.spectrum(g))] == pytest.approx(g[np.argmax(_target(f, task.params, g))],
+                                                          rel=0.03)
+
+
+@pytest.mark.parametrize("sea", ["jonswap-2", "jonswap-4", "filtered"])
+def test_kernel_matches_numpy_reference_with_a_sea_filter(irregular, filtered, sea):
+    env = filtered if sea == "filtered" else irregular
+    order = 4 if sea == "jonswap-4" else 2
+    obs = _obs(env.task, np.random.default_rng(9), 5)
+    pol = LinearFeedback(IRR_K)
+    fast = ClosedLoopLSL(env, pol, 6.0, sea_order=order).profile(obs)
+    ref = ClosedLoopLSL(env, pol, 6.0, sea_order=order, kernel=False).profile(obs)
+    for key in ("mean", "std", "sea_force_std"):
+        np.testing.assert_allclose(fast[key], ref[key], rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(fast["risk"], ref["risk"], rtol=1e-7, atol=1e-10)
+
+
+@pytest.mark.parametrize("order", [2, 4])
+def test_open_loop_response_matches_monte_carlo_of_the_64_harmonics(irregular, order):
+    # uncontrolled (nearly linear over 10 s from rest): the LSL's std of X, alpha, X',
+    # alpha' against 4000 clones of the simulator's JONSWAP sum; the sea force's std stays
+    # the components' sqrt(sum F_k^2 / 2) (the filter starts stationary)
+    task = irregular.task
+    est = ClosedLoopLSL(irregular, LinearFeedback(np.zeros((2, 4))), 10.0, sea_order=order)
+    prof = est.profile(policy_observations(task, task.z_eq[None, :], np.zeros(1)))
+    _, amp, _ = task.forcing.jonswap_components(task.params)
+    np.testing.assert_allclose(prof["sea_force_std"], np.sqrt(0.5 * np.sum(amp**2)), rtol=1e-9)
+    states, _ = _free_clones(task, task.z_eq, 0.0, 20, 4000, seed=10)
+    mc_std = np.std(states[-1], axis=0)
+    # a std from 4000 clones has relative s.e. 1 / sqrt(8000) = 1.1 %: 3 s.e. plus the fit's
+    # spectral error over the band (measured ratios 0.95-1.06 for both orders) -> 9 %
+    np.testing.assert_allclose(prof["std"][-1, 0], mc_std, rtol=0.09)
+
+
+@pytest.mark.parametrize("sea", ["jonswap", "filtered"])
+def test_lsl_agrees_with_monte_carlo_on_uncertain_irregular_states(irregular, filtered, sea):
+    # the tuned LQR+ff of Irregular and loads swinging outwards (alpha, alpha') near the
+    # edge of what the 250 kN tagline can catch within 8 s
+    env = irregular if sea == "jonswap" else filtered
+    task = env.task
+    z = np.repeat(task.z_eq[None, :], 3, axis=0)
+    z[:, 1] = [0.07, 0.065, 0.07]
+    z[:, 3] = [0.055, 0.065, 0.06]
+    obs = policy_observations(task, z, np.zeros(3))
+    pol = LinearFeedback(IRR_K)
+    m = 2000
+    q, se = closed_loop_monte_carlo(env, obs, pol, 8.0, m, seed=5)
+    r = ClosedLoopLSL(env, pol, 8.0)(obs)
+    assert np.all((q > 0.2) & (q < 0.95))  # measured 0.39, 0.87, 0.83 (both seas)
+    # measured |r - q| <= 0.013 with 2000 clones; allowed: 4 binomial s.e. + 0.02 of model
+    # error (Gaussian closure, Poisson crossings)
+    assert np.all(np.abs(r - q) < 4 * np.sqrt(q * (1 - q) / m) + 0.02)
