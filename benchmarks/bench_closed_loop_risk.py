@@ -177,7 +177,19 @@ def main() -> None:
               f"{rows[name]['mae_uncertain']:.3f} AUC {rows[name]['auc_q>0.5']:.3f} "
               f"cpu/state {cost['cpu_s_per_state'] * 1e3:.3f} ms wall "
               f"{cost['wall_s_per_state'] * 1e3:.3f} ms", flush=True)
+    ref_cost = None
+    if jonswap:  # the cost of the same policy's LSL on the white-noise LimitedTagline sea
+        white = gymnasium.make(LIMITED[0], **LIMITED[1])
+        ref_cost = cost_per_state(ClosedLoopLSL(white, policy, args.horizon), obs, 1)
+        white.close()
+        for name, row in rows.items():
+            if name.startswith("closed-loop LSL"):
+                row["cpu_ratio_to_white_sea"] = row["cpu_s_per_state"] / ref_cost[
+                    "cpu_s_per_state"]
+                print(f"{name:36s} CPU x{row['cpu_ratio_to_white_sea']:.2f} of the white-noise "
+                      f"sea's LSL ({ref_cost['cpu_s_per_state'] * 1e3:.3f} ms per state)")
     summary = {"task": args.task, "env_id": env_id, "policy": label,
+               "cost_reference_white_sea": ref_cost,
                "horizon": args.horizon, "clones": args.clones,
                "n_states": int(obs.shape[0]),
                "n_uncertain": int(unc.sum()), "truth_mean": float(q.mean()),

@@ -10,7 +10,7 @@ as before): each RK4 stage takes the lower Cholesky factor of its covariance T P
 coordinates scaled by the reference scales (:func:`analysis.lsl._kernels.chol_psd`: zero
 columns where singular, as the held forces make it), the cubature points, the core's
 ``_rhs_batch`` and ``_jac_batch`` at those points, and forms d mu/dt = E[f],
-dP/dt = A P + P A^T + Q with
+dP/dt = A P + (A P)^T + Q (A P over A's nonzero blocks) with
 
     A = [[E df/dz, E df/du, E[df/df_e] C^T], [0, 0, 0], [0, 0, F]],
     Q = blockdiag(eps^2 E[g g^T], 0, G G^T)
@@ -27,7 +27,7 @@ import math
 import numpy as np
 
 from analysis.lsl import _kernels as lsl_kernels
-from analysis.lsl._kernels import chol_psd, lyapunov_rate
+from analysis.lsl._kernels import chol_psd
 from offshore_gym import models
 from offshore_gym.models import _jac_batch, _rhs_batch
 from offshore_gym.parallel import keyed_njit
@@ -42,7 +42,7 @@ _SOURCES = (models.__file__, lsl_kernels.__file__, __file__)
 @keyed_njit(_SOURCES, cache=True)
 def _stage(key):
     def _stage(mu, cov, t, p, wave, eps, sea, nodes, wts, scale, work, sc, chol, pts, zq, uq,
-               fvec, f, jac, bmat, dmu, dcov, amat):
+               fvec, f, jac, bmat, dmu, dcov, amat, ap):
         _cache_tag = key  # noqa: F841  (a closure cell: part of numba's cache key)
         d = mu.shape[0]
         m = sea.shape[0]
@@ -107,7 +107,19 @@ def _stage(key):
             for b in range(m):
                 s += sea[a, b] * mu[n + 2 + b]
             dmu[n + 2 + a] = s
-        lyapunov_rate(amat, cov, work, d, dcov)
+        # dP/dt = Q + A P + (A P)^T, A P over A's nonzero blocks only: the held forces' rows
+        # are zero, the sea rows see the sea columns only (as the reference's pa + pa^T)
+        for i in range(d):
+            k0 = 0 if i < n else n + 2
+            for j in range(d):
+                s = 0.0
+                if i < n or i >= n + 2:
+                    for k in range(k0, d):
+                        s += amat[i, k] * cov[k, j]
+                ap[i, j] = s
+        for i in range(d):
+            for j in range(d):
+                dcov[i, j] = work[i, j] + ap[i, j] + ap[j, i]
     return _stage
 
 
@@ -133,6 +145,7 @@ def advance_interval(key):
         jac = np.empty((q, n, n))
         bmat = np.empty((q, n, 3))
         amat = np.zeros((d, d))
+        ap = np.empty((d, d))
         km = np.empty((4, d))
         kp = np.empty((4, d, d))
         mu_s = np.empty(d)
@@ -148,7 +161,8 @@ def advance_interval(key):
                             cov_s[i, j] = y_cov[row, i, j] + (c * kp[stage - 1, i, j] if stage
                                                               else 0.0)
                     _stage(mu_s, cov_s, tt + c, p, wave, eps, sea, nodes, wts, scale, work, sc,
-                           chol, pts, zq, uq, fvec, f, jac, bmat, km[stage], kp[stage], amat)
+                           chol, pts, zq, uq, fvec, f, jac, bmat, km[stage], kp[stage], amat,
+                           ap)
                 for i in range(d):
                     y_mu[row, i] += h / 6.0 * (km[0, i] + 2.0 * km[1, i] + 2.0 * km[2, i]
                                                + km[3, i])
