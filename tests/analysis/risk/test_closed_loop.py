@@ -375,3 +375,20 @@ def test_lsl_agrees_with_monte_carlo_on_uncertain_irregular_states(irregular, fi
     # measured |r - q| <= 0.013 with 2000 clones; allowed: 4 binomial s.e. + 0.02 of model
     # error (Gaussian closure, Poisson crossings)
     assert np.all(np.abs(r - q) < 4 * np.sqrt(q * (1 - q) / m) + 0.02)
+
+
+def test_barge_with_its_single_actuator():
+    # the barge has the thruster only (no tagline column in B_force): its held-force scale
+    # falls back to 1 N and the LSL agrees with the clones on two uncertain states
+    e = gymnasium.make("OffshoreBarge-v0", sigma=0.05).unwrapped
+    task = e.task
+    pol = LinearFeedback(np.array([[0.3, 0.5]]))
+    z = task.z_eq[None, :] + np.array([[1.0, 0.0], [0.5, 0.2]])
+    obs = policy_observations(task, z, np.zeros(2))
+    m = 2000
+    q, _ = closed_loop_monte_carlo(e, obs, pol, 10.0, m, seed=0)
+    r = ClosedLoopLSL(e, pol, 10.0)(obs)
+    assert np.all((q > 0.2) & (q < 0.8))  # measured 0.35, 0.62
+    # measured |r - q| 0.019, 0.029: 4 binomial s.e. + 0.03 of model error
+    assert np.all(np.abs(r - q) < 4 * np.sqrt(q * (1 - q) / m) + 0.03)
+    e.close()
