@@ -67,7 +67,7 @@ from analysis.lsl._kernels import chol_psd
 from analysis.lsl.moments import cubature_rule
 from analysis.lsl.propagate import check_model
 from offshore_gym.models import jacobian, pack_params, rhs
-from offshore_gym.rng import key_from_seed, path_streams
+from offshore_gym.rng import key_from_seed, normal, path_streams
 from offshore_gym.validators import check_choice, check_int, check_real
 
 from .closed_loop_kernels import advance_interval
@@ -78,6 +78,9 @@ __all__ = ["ClosedLoopLSL", "LinearFeedback", "PolicyOutputError", "TorchPolicy"
            "clip_moments", "closed_loop_monte_carlo", "horizon_steps", "policy_observations"]
 
 _INV_SQRT_2PI = 1.0 / math.sqrt(2.0 * math.pi)
+#: Domain separator of the clones' starting filter states (``"filtered"`` sea) from the
+#: group's noise key, beside :data:`offshore_gym.rng.DOMAIN_NOISE` / ``DOMAIN_PHASES``.
+_DOMAIN_SEA_START = np.uint64(0x3C6EF372FE94F82B)
 
 
 class PolicyOutputError(FloatingPointError):
@@ -126,8 +129,10 @@ def closed_loop_monte_carlo(env: Any, obs: Any, policy: Callable[[np.ndarray], A
     a clone that counts stops being simulated (its outcome is decided).  The sea is not in
     the observation, so each clone draws it afresh: new JONSWAP phases, or (``"filtered"``)
     filter states from their stationary Gaussian N(0, P_s) of
-    :meth:`~analysis.risk.sea_filter.SeaFilter.stationary_covariance`, drawn from a
-    generator keyed by the group's noise key and the clone's index.
+    :meth:`~analysis.risk.sea_filter.SeaFilter.stationary_covariance`: clone i of a phase
+    group draws its m standard normals from its own stream (the group's noise key,
+    domain-separated, and i: :func:`offshore_gym.rng.normal`), so that, like the noise
+    and the JONSWAP phases, they do not depend on ``batch``.
 
     Parameters
     ----------
@@ -181,10 +186,9 @@ def _clone_counts(task: Any, z0: np.ndarray, t0: float, n_h: int, m: int,
     sim, n = task.sim, task.n_mech
     z = np.zeros((z0.shape[0] * m, sim.n_states))
     z[:, :n] = np.repeat(z0, m, axis=0)
-    if sea is not None:  # stationary filter states, a stream per (key, first clone)
-        gen = np.random.default_rng([int(key), path0])
-        root = np.linalg.cholesky(sea.stationary_covariance())
-        z[:, n:] = gen.standard_normal((z.shape[0], sea.order)) @ root.T
+    if sea is not None:  # stationary filter states: normals of each clone's own stream
+        xi = normal(key ^ _DOMAIN_SEA_START, range(path0, path0 + z.shape[0]), range(sea.order))
+        z[:, n:] = xi @ np.linalg.cholesky(sea.stationary_covariance()).T
     streams = path_streams(key, path0, z.shape[0])
     phases = sim.phases(key, path0, z.shape[0])
     bad = np.zeros(z.shape[0], dtype=np.int64)
@@ -387,7 +391,8 @@ class ClosedLoopLSL:
                             f"TorchPolicy), got {type(policy).__name__}")
         self.task, self.policy = task, policy
         f = task.forcing
-        self.sea_order = check_choice("sea_order", sea_order, SEA_ORDERS)
+        self.sea_order = check_choice("sea_order", check_int("sea_order", sea_order, None),
+                                      SEA_ORDERS)
         if f.noise in ("none", "white"):
             self.eps = check_model(task.params, f, None)
         else:  # the noise drives the sea's filter, not the mechanics

@@ -52,7 +52,7 @@ from scipy.linalg import solve_continuous_lyapunov
 from scipy.optimize import least_squares
 
 from offshore_gym.forcing import WaveForcing, froude_krylov, jonswap_spectrum
-from offshore_gym.validators import check_choice
+from offshore_gym.validators import check_choice, check_int
 
 __all__ = ["SEA_ORDERS", "SeaFilter", "fit_jonswap_filter", "sea_filter"]
 
@@ -145,12 +145,14 @@ def fit_jonswap_filter(forcing: WaveForcing, params: object, order: int = 2) -> 
 
     Raises
     ------
+    TypeError
+        If ``order`` is not an integer.
     ValueError
         If ``forcing.noise`` is not ``"jonswap"`` or ``order`` is not 2 or 4.
     """
     if forcing.noise != "jonswap":
         raise ValueError(f"forcing.noise must be 'jonswap', got {forcing.noise!r}")
-    order = check_choice("order", order, SEA_ORDERS)
+    order = check_choice("order", check_int("order", order, None), SEA_ORDERS)
     _, amp, _ = forcing.jonswap_components(params)
     var = 0.5 * float(np.sum(amp**2))
     wp = 2.0 * math.pi / forcing.tp

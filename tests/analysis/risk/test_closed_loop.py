@@ -21,6 +21,7 @@ from analysis.risk.closed_loop import (
     policy_observations,
 )
 from analysis.risk.sea_filter import _target, fit_jonswap_filter, sea_filter
+from offshore_gym.forcing import WaveForcing
 from offshore_gym.integrators import W_FK
 from offshore_gym.simulator import pack_forcing
 
@@ -257,8 +258,6 @@ def irregular():
 
 @pytest.fixture(scope="module")
 def filtered():
-    from offshore_gym.forcing import WaveForcing
-
     e = gymnasium.make("OffshoreCrane-v0", max_tagline=2.5e5, forcing=WaveForcing(**FILTERED))
     yield e.unwrapped
     e.close()
@@ -371,7 +370,8 @@ def test_lsl_agrees_with_monte_carlo_on_uncertain_irregular_states(irregular, fi
     m = 2000
     q, se = closed_loop_monte_carlo(env, obs, pol, 8.0, m, seed=5)
     r = ClosedLoopLSL(env, pol, 8.0)(obs)
-    assert np.all((q > 0.2) & (q < 0.95))  # measured 0.39, 0.87, 0.83 (both seas)
+    # measured q 0.39, 0.87, 0.83 (jonswap); 0.41, 0.87, 0.85 (filtered)
+    assert np.all((q > 0.2) & (q < 0.95))
     # measured |r - q| <= 0.013 with 2000 clones; allowed: 4 binomial s.e. + 0.02 of model
     # error (Gaussian closure, Poisson crossings)
     assert np.all(np.abs(r - q) < 4 * np.sqrt(q * (1 - q) / m) + 0.02)
@@ -392,3 +392,40 @@ def test_barge_with_its_single_actuator():
     # measured |r - q| 0.019, 0.029: 4 binomial s.e. + 0.03 of model error
     assert np.all(np.abs(r - q) < 4 * np.sqrt(q * (1 - q) / m) + 0.03)
     e.close()
+
+
+@pytest.mark.parametrize("sea", ["white", "filtered", "jonswap"])
+def test_monte_carlo_truth_does_not_depend_on_the_batch(env, filtered, irregular, sea):
+    # four states of one phase group: with batch = m each is simulated alone (first clone
+    # m j), with batch = 4 m together; every random number of a clone (noise, JONSWAP
+    # phases, the filter's stationary start) comes from the clone's own stream, so the
+    # counts are bitwise equal
+    e = {"white": env, "filtered": filtered, "jonswap": irregular}[sea]
+    task = e.task
+    z = np.repeat(task.z_eq[None, :], 4, axis=0)
+    z[:, 1], z[:, 3] = 0.07, 0.06
+    obs = policy_observations(task, z, np.zeros(4))
+    pol, m = LinearFeedback(IRR_K), 64
+    alone, _ = closed_loop_monte_carlo(e, obs, pol, 4.0, m, seed=5, batch=m)
+    together, _ = closed_loop_monte_carlo(e, obs, pol, 4.0, m, seed=5, batch=4 * m)
+    np.testing.assert_array_equal(alone, together)
+    assert np.all((together > 0.0) & (together < 1.0))  # uncertain, so the draws matter
+
+
+def test_sea_order_is_checked(irregular):
+    pol = LinearFeedback(IRR_K)
+    for bad in (3, 0, 6):
+        with pytest.raises(ValueError, match=f"sea_order must be one of \\[2, 4\\], got {bad}"):
+            ClosedLoopLSL(irregular, pol, 2.0, sea_order=bad)
+    for bad in (4.5, "4", True, None):
+        with pytest.raises(TypeError, match="sea_order must be an integer"):
+            ClosedLoopLSL(irregular, pol, 2.0, sea_order=bad)
+    # an integral float is the integer (offshore_gym.validators.check_int)
+    assert ClosedLoopLSL(irregular, pol, 2.0, sea_order=4.0).sea.kind == "jonswap-4"
+    task = irregular.task
+    with pytest.raises(TypeError, match="order must be an integer"):
+        fit_jonswap_filter(task.forcing, task.params, 2.5)
+    with pytest.raises(ValueError, match="order must be one of"):
+        fit_jonswap_filter(task.forcing, task.params, 3)
+    with pytest.raises(ValueError, match="forcing.noise must be 'jonswap', got 'white'"):
+        fit_jonswap_filter(WaveForcing(noise="white"), task.params)
