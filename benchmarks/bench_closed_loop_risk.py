@@ -20,7 +20,9 @@ state.  Metrics: Brier score on all states and on the uncertain ones (0.05 < q <
 a Bernoulli(q) outcome, mean(p^2 - 2 p q + q) as in :mod:`analysis.risk.calibration`, and
 its excess over the irreducible mean q (1 - q), i.e. mean (p - q)^2 --,
 AUC (label q > 1/2, and on the uncertain states label q > median), cost per state in a
-batch of 256 (process CPU time and wall time; the machine is shared).
+batch of 256 (process CPU time and wall time; the machine is shared).  On a JONSWAP task
+the closed-loop LSL's CPU is also given as a ratio to the same policy's LSL on the
+white-noise LimitedTagline sea, all timed interleaved (medians of 7 rounds of one batch).
 
 A PPO policy is linearized by the analytic batched MLP Jacobian
 (:class:`analysis.risk.closed_loop_mlp.MLPPolicy` over the live torch weights,
@@ -74,6 +76,22 @@ def cost_per_state(fn: object, obs: np.ndarray, repeat: int) -> dict[str, float]
     n = repeat * batch.shape[0]
     return {"cpu_s_per_state": (time.process_time() - c0) / n,
             "wall_s_per_state": (time.perf_counter() - w0) / n}
+
+
+def interleaved_cpu(fns: dict[str, object], obs: np.ndarray, rounds: int = 7) -> dict[str, float]:
+    """Median CPU seconds per state of each of ``fns`` on one batch of 256 states, the
+    functions timed in turn within each of ``rounds`` rounds, so that a change of the
+    machine's load in between hits all of them alike."""
+    batch = obs[:256]
+    for fn in fns.values():
+        fn(obs[:2])
+    times: dict[str, list[float]] = {k: [] for k in fns}
+    for _ in range(rounds):
+        for k, fn in fns.items():
+            c0 = time.process_time()
+            fn(batch)
+            times[k].append((time.process_time() - c0) / batch.shape[0])
+    return {k: float(np.median(v)) for k, v in times.items()}
 
 
 def main() -> None:
@@ -178,16 +196,19 @@ def main() -> None:
               f"cpu/state {cost['cpu_s_per_state'] * 1e3:.3f} ms wall "
               f"{cost['wall_s_per_state'] * 1e3:.3f} ms", flush=True)
     ref_cost = None
-    if jonswap:  # the cost of the same policy's LSL on the white-noise LimitedTagline sea
+    if jonswap:  # CPU against the same policy's LSL on the white-noise LimitedTagline sea,
+        # timed interleaved with it (medians of 7 rounds of one batch of 256 each)
         white = gymnasium.make(LIMITED[0], **LIMITED[1])
-        ref_cost = cost_per_state(ClosedLoopLSL(white, policy, args.horizon), obs, 1)
+        lsl = {k: est for k, est in estimators.items() if k.startswith("closed-loop LSL")}
+        med = interleaved_cpu({"white": ClosedLoopLSL(white, policy, args.horizon), **lsl}, obs)
         white.close()
-        for name, row in rows.items():
-            if name.startswith("closed-loop LSL"):
-                row["cpu_ratio_to_white_sea"] = row["cpu_s_per_state"] / ref_cost[
-                    "cpu_s_per_state"]
-                print(f"{name:36s} CPU x{row['cpu_ratio_to_white_sea']:.2f} of the white-noise "
-                      f"sea's LSL ({ref_cost['cpu_s_per_state'] * 1e3:.3f} ms per state)")
+        ref_cost = {"cpu_s_per_state_median": med.pop("white"), "rounds": 7, "batch": 256}
+        for name, c in med.items():
+            rows[name]["cpu_s_per_state_median"] = c
+            rows[name]["cpu_ratio_to_white_sea"] = c / ref_cost["cpu_s_per_state_median"]
+            print(f"{name:36s} CPU x{rows[name]['cpu_ratio_to_white_sea']:.2f} of the "
+                  f"white-noise sea's LSL (medians {c * 1e3:.3f} against "
+                  f"{ref_cost['cpu_s_per_state_median'] * 1e3:.3f} ms per state)")
     summary = {"task": args.task, "env_id": env_id, "policy": label,
                "cost_reference_white_sea": ref_cost,
                "horizon": args.horizon, "clones": args.clones,
