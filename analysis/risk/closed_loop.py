@@ -188,7 +188,9 @@ def _clone_counts(task: Any, z0: np.ndarray, t0: float, n_h: int, m: int,
     z[:, :n] = np.repeat(z0, m, axis=0)
     if sea is not None:  # stationary filter states: normals of each clone's own stream
         xi = normal(key ^ _DOMAIN_SEA_START, range(path0, path0 + z.shape[0]), range(sea.order))
-        z[:, n:] = xi @ np.linalg.cholesky(sea.stationary_covariance()).T
+        p_s = sea.stationary_covariance()  # 0 for a sea of zero intensity: the states stay 0
+        if np.any(p_s):
+            z[:, n:] = xi @ np.linalg.cholesky(p_s).T
     streams = path_streams(key, path0, z.shape[0])
     phases = sim.phases(key, path0, z.shape[0])
     bad = np.zeros(z.shape[0], dtype=np.int64)
@@ -417,7 +419,8 @@ class ClosedLoopLSL:
         self._rule = cubature_rule("unscented", n + 2 + (m > 0))
         # coordinates scaled by the reference scales (m, rad, m/s, rad/s), the largest
         # forces (N) and the sea force's standard deviation before the covariance's root
-        extra = [] if m == 0 else [math.sqrt(self.sea.force_variance())]
+        # (1 N for a filtered sea of zero intensity, whose force stays exactly 0)
+        extra = [] if m == 0 else [math.sqrt(self.sea.force_variance()) or 1.0]
         self._scale = np.concatenate([task.reference_scale,
                                       _force_scale(task.B_force), extra])
         self._col_a = task.alpha_col

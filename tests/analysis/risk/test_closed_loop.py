@@ -429,3 +429,30 @@ def test_sea_order_is_checked(irregular):
         fit_jonswap_filter(task.forcing, task.params, 3)
     with pytest.raises(ValueError, match="forcing.noise must be 'jonswap', got 'white'"):
         fit_jonswap_filter(WaveForcing(noise="white"), task.params)
+
+
+def test_filtered_sea_of_zero_intensity_is_the_noise_free_sea():
+    # the filter's states start at their stationary law N(0, 0) and stay 0: the LSL (a
+    # known state under no noise keeps zero covariance, every cubature point at the mean)
+    # and the clones are those of the noise-free sea.  It used to divide by the sea
+    # force's standard deviation 0 (ZeroDivisionError in the kernel, Cholesky of 0)
+    pol = LinearFeedback(K)
+    out = {}
+    for noise in ("filtered", "none"):
+        kw = {"noise_intensity": 0.0} if noise == "filtered" else {}
+        e = gymnasium.make("OffshoreCrane-v0", max_tagline=2.5e5,
+                           forcing=WaveForcing(noise=noise, **kw)).unwrapped
+        task = e.task
+        z = task.z_eq + np.array([[0.0, 0.02, 0.0, 0.03], [0.0, 0.06, 0.0, 0.08]])
+        obs = policy_observations(task, z, np.zeros(2))
+        out[noise] = (ClosedLoopLSL(e, pol, 6.0).profile(obs),
+                      ClosedLoopLSL(e, pol, 6.0, kernel=False).profile(obs),
+                      closed_loop_monte_carlo(e, obs, pol, 6.0, 8, seed=0)[0])
+        e.close()
+    (fk, fr, fq), (nk, _, nq) = out["filtered"], out["none"]
+    for prof in (fk, fr):
+        np.testing.assert_allclose(prof["mean"], nk["mean"], rtol=1e-12, atol=1e-12)
+        np.testing.assert_array_equal(prof["sea_force_std"], 0.0)
+        np.testing.assert_allclose(prof["risk"], nk["risk"], atol=1e-12)
+    np.testing.assert_array_equal(fq, nq)
+    assert set(nq) == {0.0, 1.0} and np.array_equal(nk["risk"], nq)  # one safe, one not
