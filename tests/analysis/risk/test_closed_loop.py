@@ -320,7 +320,8 @@ def test_jonswap_filter_variance_and_spectrum(irregular, order):
     w_pend = np.array([0.572])
     ratio = sea.spectrum(w_pend)[0] / _target(f, task.params, w_pend)[0]
     assert abs(ratio - 1) < (0.03 if order == 4 else 0.15)
-    # the fitted peak sits at the target's peak frequency (within the 0.7 % grid step)
+    # the fitted peak sits near the target's peak frequency (measured +1.7 % for order 2,
+    # -0.4 % for order 4; the fit's grid step is 0.66 % of omega_p)
     g = wp * np.linspace(0.3, 2.0, 1701)
     assert g[np.argmax(sea.spectrum(g))] == pytest.approx(g[np.argmax(_target(f, task.params, g))],
                                                           rel=0.03)
