@@ -110,9 +110,17 @@ class PolicyRisk:
         self._est: Any = None
         #: Wall time spent in the risk (s), its calls and the observations they held.
         self.seconds, self.calls, self.states = 0.0, 0, 0
-        #: What the run record shows (policy "self": the learner's current weights).
+        #: What the run record shows (policy "self": the learner's current weights), with
+        #: the sea model the LSL uses (checked now: a probe with a zero feedback).
+        from analysis.risk.closed_loop import ClosedLoopLSL, LinearFeedback
+        from analysis.risk.observations import event_task
+
+        task = event_task(env)
+        probe = ClosedLoopLSL(env, LinearFeedback(np.zeros((task.n_act, task.n_mech))),
+                              self.horizon, **lsl)
         self.settings: dict[str, Any] = {"risk": "closed_loop", "policy": "self",
-                                         "horizon": self.horizon, **lsl}
+                                         "horizon": self.horizon, "sea": sea_model(probe),
+                                         **lsl}
 
     def __repr__(self) -> str:
         return f"PolicyRisk(policy='self', horizon={self.horizon:g})"
@@ -154,7 +162,8 @@ class FixedPolicyRisk:
         #: Wall time spent in the risk (s), its calls and the observations they held.
         self.seconds, self.calls, self.states = 0.0, 0, 0
         self.settings: dict[str, Any] = {"risk": "closed_loop", "horizon": self.horizon,
-                                         **(settings or {}), **lsl}
+                                         "sea": sea_model(self._est), **(settings or {}),
+                                         **lsl}
 
     def __repr__(self) -> str:
         return (f"FixedPolicyRisk(policy={self.settings.get('policy')!r}, "
@@ -162,6 +171,13 @@ class FixedPolicyRisk:
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         return _timed(self, self._est, obs)
+
+
+def sea_model(est: Any) -> str:
+    """The sea model of a :class:`~analysis.risk.closed_loop.ClosedLoopLSL` as the run
+    record shows it: the forcing's noise ("none", "white"), or the appended filter's kind
+    ("filtered", "jonswap-2", "jonswap-4")."""
+    return est.task.forcing.noise if est.sea is None else est.sea.kind
 
 
 def _timed(owner: Any, est: Any, obs: np.ndarray) -> np.ndarray:
@@ -207,7 +223,7 @@ def closed_loop_risk(env_id: str, risk_policy: str = "lqr_ff",
     """
     import gymnasium as gym
 
-    from analysis.risk.closed_loop import ClosedLoopLSL, LinearFeedback
+    from analysis.risk.closed_loop import LinearFeedback
     from offshore_gym.validators import check_choice, check_real
 
     check_choice("risk_policy", risk_policy, RISK_POLICIES)
@@ -233,9 +249,8 @@ def closed_loop_risk(env_id: str, risk_policy: str = "lqr_ff",
             settings = {"policy": risk_policy, "env_id": env_id,
                         **{k: v for k, v in info.items() if k != "kind"}}
         try:
-            if risk_policy == "self":  # the learner's weights come later: check the env now
-                ClosedLoopLSL(task, policy, horizon)
-                return PolicyRisk(task, horizon)
+            if risk_policy == "self":  # the learner's weights come later (PolicyRisk checks
+                return PolicyRisk(task, horizon)  # the env and its sea now)
             return FixedPolicyRisk(task, policy, horizon, settings)
         except (TypeError, ValueError) as exc:
             raise ValueError(f"risk='closed_loop' on env_id {env_id!r}: {exc}") from None

@@ -170,21 +170,28 @@ def test_cli_needs_closed_loop_for_its_options(tmp_path):
 TINY = {"n_envs": 4, "n_steps": 64, "batch_size": 64, "n_epochs": 1}
 
 
-def test_tiny_run_through_closed_loop_shaping_records_it(tmp_path):
+IRREGULAR = "OffshoreCraneIrregular-v1"  # the JONSWAP task: the sea's fitted filter
+
+
+@pytest.mark.parametrize(("env_id", "timesteps", "seed", "horizon", "sea"),
+                         [(TASK_ID, 512, 1, 10.0, "white"), (IRREGULAR, 256, 3, 5.0, "jonswap-4")])
+def test_tiny_run_through_closed_loop_shaping_records_it(tmp_path, env_id, timesteps, seed,
+                                                         horizon, sea):
     out = tmp_path / "fixed"
-    res = run_training(TrainingConfig(env_id=TASK_ID, out=out, timesteps=512, seed=1,
+    res = run_training(TrainingConfig(env_id=env_id, out=out, timesteps=timesteps, seed=seed,
                                       hyperparams=TINY, risk="closed_loop", kappa=5.0,
-                                      risk_horizon=10.0, eval_freq=10_000))
-    assert res.completed and res.timesteps == 512
+                                      risk_horizon=horizon, eval_freq=10_000))
+    assert res.completed and res.timesteps == timesteps
     cfg = yaml.safe_load((out / "config.yml").read_text())
     rec = cfg["risk_shaping"]
     assert rec["kappa"] == 5.0 and rec["mode"] == "potential" and rec["gamma"] == 0.99
-    assert rec["closed_loop"]["policy"] == "lqr_ff" and rec["closed_loop"]["horizon"] == 10.0
+    assert rec["closed_loop"]["policy"] == "lqr_ff" and rec["closed_loop"]["horizon"] == horizon
+    assert rec["closed_loop"]["sea"] == sea  # the sea model the LSL used
     assert rec["closed_loop"]["R_scale"] > 0  # the tuned baseline's record
     timing = json.loads((out / "timing.json").read_text())[-1]
     # every training step evaluated the risk of its N next states (+ the first reset)
-    assert timing["risk_calls"] >= 512 // TINY["n_envs"]
-    assert timing["risk_states"] >= 512
+    assert timing["risk_calls"] >= timesteps // TINY["n_envs"]
+    assert timing["risk_states"] >= timesteps
 
 
 def test_tiny_run_with_the_learners_own_loop_from_the_yaml_mapping(tmp_path):
@@ -199,17 +206,18 @@ def test_tiny_run_with_the_learners_own_loop_from_the_yaml_mapping(tmp_path):
     assert cfg["hyperparams"]["risk_shaping"] == shaping
     rec = cfg["risk_shaping"]
     assert rec["mode"] == "penalty" and rec["kappa"] == 2.0
-    assert rec["closed_loop"] == {"risk": "closed_loop", "policy": "self", "horizon": 5.0}
+    assert rec["closed_loop"] == {"risk": "closed_loop", "policy": "self", "horizon": 5.0,
+                                    "sea": "white"}
     assert json.loads((out / "timing.json").read_text())[-1]["risk_calls"] > 0
 
 
 # --- the JONSWAP task (Irregular): the sea's fitted filter, no longer refused --------------------
-IRREGULAR = "OffshoreCraneIrregular-v1"
 
 
 def test_jonswap_task_gets_the_closed_loop_risk_of_its_fitted_sea():
     risk = closed_loop_risk(IRREGULAR, "lqr_ff", 10.0)
     assert isinstance(risk, FixedPolicyRisk) and risk.settings["task"] == "Irregular"
+    assert risk.settings["sea"] == "jonswap-4"
     ctrl, _ = base_controller(IRREGULAR, "lqr_ff")
     env = gym.make(IRREGULAR)
     task = env.unwrapped.task
@@ -222,16 +230,5 @@ def test_jonswap_task_gets_the_closed_loop_risk_of_its_fitted_sea():
     # the same estimator as one built here, and the risk grows with the sway
     np.testing.assert_array_equal(risk(obs), est(obs))
     assert np.all(np.diff(risk(obs)) > 0)
-    assert isinstance(closed_loop_risk(IRREGULAR, "self", 10.0), PolicyRisk)
-
-
-def test_tiny_jonswap_run_through_closed_loop_shaping(tmp_path):
-    out = tmp_path / "irregular"
-    res = run_training(TrainingConfig(env_id=IRREGULAR, out=out, timesteps=256, seed=3,
-                                      hyperparams=TINY, risk="closed_loop", kappa=5.0,
-                                      risk_horizon=5.0, eval_freq=10_000))
-    assert res.completed and res.timesteps == 256
-    rec = yaml.safe_load((out / "config.yml").read_text())["risk_shaping"]
-    assert rec["closed_loop"]["policy"] == "lqr_ff" and rec["closed_loop"]["horizon"] == 5.0
-    timing = json.loads((out / "timing.json").read_text())[-1]
-    assert timing["risk_states"] >= 256
+    own = closed_loop_risk(IRREGULAR, "self", 10.0)
+    assert isinstance(own, PolicyRisk) and own.settings["sea"] == "jonswap-4"
