@@ -51,6 +51,10 @@ ALGOS: dict[str, tuple[str, str, tuple[str, ...]]] = {
 #: Learners acting through :class:`~agents.learners.residual.ResidualVecEnv` on the tuned
 #: LQR+ff, and their own keys (``residual_scale``: s of the correction; ``residual_base``:
 #: ``"lqr_ff"`` or ``"lqr"``).
+#: Stable-baselines3 algorithms that ``offshore-gym train --algo`` runs as they are; their
+#: ``model.zip`` loads with the class's own ``load`` (:func:`load_policy`).
+PLAIN_ALGOS = ("ppo", "sac", "td3")
+
 RESIDUAL_ALGOS: dict[str, tuple[str, ...]] = {
     "residual_ppo_lagrangian": ("residual_scale", "residual_base"),
 }
@@ -149,7 +153,8 @@ def train_learner(algo: str, env_id: str, *, seed: int = 0, timesteps: int | Non
 def load_policy(path: str | os.PathLike, env_id: str) -> Any:
     """A learner's ``<name>.zip`` for ``env_id``, checked against its record: the
     ``<name>.json`` beside it (shipped policies, :func:`train_learner` runs), else the run's
-    ``config.yml`` beside a ``model.zip`` (an ``offshore-gym train --algo <learner>`` run).
+    ``config.yml`` beside a ``model.zip`` (an ``offshore-gym train --algo <learner>`` run,
+    or a plain ``ppo`` / ``sac`` / ``td3`` one, which comes back as its SB3 class's ``load``).
 
     A residual learner comes back as :class:`~agents.learners.residual.ResidualPolicy`
     whose network is loaded by :func:`agents.loading.load_policy` (weights only, nothing
@@ -180,9 +185,14 @@ def load_policy(path: str | os.PathLike, env_id: str) -> Any:
         raise ValueError(f"policy {zip_path} was trained for env id {meta.get('env_id')!r}, "
                          f"not {env_id!r}")
     algo = meta.get("algo")
+    if algo in PLAIN_ALGOS and meta_path == run_config:  # a plain `offshore-gym train` run
+        import stable_baselines3
+
+        return getattr(stable_baselines3, algo.upper()).load(zip_path, device="cpu")
     if algo not in ALGOS:
         raise ValueError(f"policy {zip_path}: unknown algo {algo!r} in {meta_path} "
-                         f"(known: {sorted(ALGOS)})")
+                         f"(known: {sorted(ALGOS)}, and {sorted(PLAIN_ALGOS)} from a "
+                         "run's config.yml)")
     if algo not in RESIDUAL_ALGOS:
         return _learner_class(algo).load(zip_path, device="cpu")
     from agents.learners.residual import ResidualPolicy, base_controller

@@ -104,6 +104,25 @@ def test_policy_file_checks(tiny_run, tmp_path):
         load_policy(tmp_path / "missing.zip", TASK_ID)
 
 
+def test_a_plain_training_run_loads_as_its_sb3_class(tmp_path):
+    from stable_baselines3 import PPO
+
+    from agents.training import TrainingConfig, run_training
+
+    out = tmp_path / "plain"
+    run_training(TrainingConfig(env_id=TASK_ID, out=out, timesteps=128, seed=1,
+                                hyperparams={"n_envs": 2, "n_steps": 64, "batch_size": 64,
+                                             "n_epochs": 1}, eval_freq=10_000))
+    model = load_policy(out / "model.zip", TASK_ID)
+    assert type(model) is PPO
+    obs = np.stack([gymnasium.make(TASK_ID).reset(seed=s)[0] for s in range(4)])
+    mine, _ = model.predict(obs, deterministic=True)
+    theirs, _ = PPO.load(out / "model.zip", device="cpu").predict(obs, deterministic=True)
+    np.testing.assert_array_equal(mine, theirs)  # the same weights as SB3's own load
+    with pytest.raises(ValueError, match="OffshoreCraneIrregular-v1"):
+        load_policy(out / "model.zip", "OffshoreCraneIrregular-v1")
+
+
 def test_nan_policy_writes_nothing(tmp_path):
     from agents.learners.evaluate import compare_on_task
 
