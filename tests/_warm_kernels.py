@@ -59,10 +59,12 @@ def _warm(model: int, scheme: str, noise: str, parallel: bool, raw_phases: bool)
 def main() -> int:
     variants = _variants()
     print(f"variants {len(variants)}", flush=True)
+    start = time.perf_counter()
     for v in variants:
         t0 = time.perf_counter()
         _warm(*v)
         print(f"{v}: {time.perf_counter() - t0:.1f} s", flush=True)
+    print(f"finished in {time.perf_counter() - start:.1f} s", flush=True)
     return 0
 
 

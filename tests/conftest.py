@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
-import time
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -43,10 +43,10 @@ def pytest_sessionstart(session: pytest.Session) -> None:
     env = dict(os.environ, NUMBA_NUM_THREADS="1", OMP_NUM_THREADS="1",
                OPENBLAS_NUM_THREADS="1", MKL_NUM_THREADS="1")
     script = Path(__file__).with_name("_warm_kernels.py")
-    _WARM["start"] = time.perf_counter()
+    _WARM["stderr"] = err = tempfile.TemporaryFile(mode="w+")
     _WARM["proc"] = subprocess.Popen(  # noqa: S603 (our own script)
-        [sys.executable, str(script)], env=env, stdout=subprocess.PIPE,
-        stderr=subprocess.DEVNULL, text=True, preexec_fn=lambda: os.nice(10))
+        [sys.executable, str(script)], env=env, stdout=subprocess.PIPE, stderr=err, text=True,
+        preexec_fn=lambda: os.nice(10))
 
 
 def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
@@ -57,15 +57,20 @@ def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
         proc.terminate()
     out, _ = proc.communicate(timeout=60)
     lines = out.splitlines()
-    _WARM["total"] = lines[0].split()[-1] if lines else "?"
-    _WARM["done"] = max(len(lines) - 1, 0)
-    _WARM["code"] = proc.returncode
-    _WARM["seconds"] = time.perf_counter() - float(_WARM["start"])
+    total = lines[0].split()[-1] if lines else "?"
+    done = sum(1 for line in lines if line.startswith("("))
+    if proc.returncode == 0 and lines:
+        _WARM["summary"] = f"all {total} kernel variants, {lines[-1]}"
+    elif proc.returncode < 0:
+        _WARM["summary"] = f"{done} of {total} kernel variants, stopped at the end of the session"
+    else:
+        err = _WARM["stderr"]
+        err.seek(0)
+        last = (err.read().strip().splitlines() or ["no message"])[-1]
+        _WARM["summary"] = (f"{done} of {total} kernel variants, then it failed (exit code "
+                            f"{proc.returncode}: {last}); the tests compiled the rest")
 
 
 def pytest_terminal_summary(terminalreporter: pytest.TerminalReporter) -> None:
-    if "code" in _WARM:
-        terminalreporter.write_line(
-            f"kernel warm-up beside the session: {_WARM['done']} of {_WARM['total']} kernel "
-            f"variants in {_WARM['seconds']:.0f} s, exit code {_WARM['code']} (negative: "
-            "stopped at the end of the session)")
+    if "summary" in _WARM:
+        terminalreporter.write_line(f"kernel warm-up beside the session: {_WARM['summary']}")
