@@ -56,6 +56,10 @@ def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
     if proc.poll() is None:
         proc.terminate()
     out, _ = proc.communicate(timeout=60)
+    err = _WARM["stderr"]
+    err.seek(0)
+    message = err.read().strip().splitlines()
+    err.close()
     lines = out.splitlines()
     total = lines[0].split()[-1] if lines else "?"
     done = sum(1 for line in lines if line.startswith("("))
@@ -64,9 +68,7 @@ def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
     elif proc.returncode < 0:
         _WARM["summary"] = f"{done} of {total} kernel variants, stopped at the end of the session"
     else:
-        err = _WARM["stderr"]
-        err.seek(0)
-        last = (err.read().strip().splitlines() or ["no message"])[-1]
+        last = (message or ["no message"])[-1]
         _WARM["summary"] = (f"{done} of {total} kernel variants, then it failed (exit code "
                             f"{proc.returncode}: {last}); the tests compiled the rest")
 
