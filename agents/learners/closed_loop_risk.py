@@ -234,10 +234,7 @@ def closed_loop_risk(env_id: str, risk_policy: str = "lqr_ff",
     env = gym.make(env_id, **(env_kwargs or {}))
     try:
         task = env.unwrapped.task
-        n_act, n_mech = task.B_force.shape[1], task.n_mech
-        if risk_policy == "self":
-            policy, settings = LinearFeedback(np.zeros((n_act, n_mech))), None
-        else:
+        if risk_policy != "self":
             from agents.learners.residual import base_controller
 
             try:

@@ -454,8 +454,11 @@ class ClosedLoopLSL:
         lam = np.zeros(big)
         means, stds = [z0.copy()], [np.zeros_like(z0)]
         c_sea = self._sea[:, m + 1]
-        sea_std = [np.sqrt(np.maximum(np.einsum("a,nab,b->n", c_sea, cov[:, n:, n:], c_sea),
-                                      0.0))]
+
+        def force_std(c: np.ndarray) -> np.ndarray:  # std of the sea force C . s
+            return np.sqrt(np.maximum(np.einsum("a,nab,b->n", c_sea, c[:, n:, n:], c_sea), 0.0))
+
+        sea_std = [force_std(cov)]
         _, rate_prev = self._masses(z0, cov[:, :n, :n])
         for _k in range(self.n_h):
             y_mu, y_cov = self._hold(mu, cov, t)
@@ -480,8 +483,7 @@ class ClosedLoopLSL:
             np.maximum(peak, p, out=peak)
             means.append(mu[:, :n].copy())
             stds.append(np.sqrt(np.maximum(np.einsum("nii->ni", cov[:, :n, :n]), 0.0)))
-            sea_std.append(np.sqrt(np.maximum(
-                np.einsum("a,nab,b->n", c_sea, cov[:, n:, n:], c_sea), 0.0)))
+            sea_std.append(force_std(cov))
         rice = np.maximum(peak, 1.0 - np.exp(-lam))
         risk = rice if self.crossing == "rice" else peak
         return {"risk": np.clip(risk, 0.0, 1.0), "peak": peak, "crossings": lam,
