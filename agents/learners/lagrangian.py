@@ -38,7 +38,18 @@ PPO-Lagrangian keeps one multiplier per cost), may be added to any of those (the
 * ``"force"``: mean over the scored steps of (u_T / F_b)^2 <= 1, u_T the applied thruster
   force (``info["forces"][0]``) and F_b = ``force_budget`` in kN: the RMS thruster force
   over the scored window at most F_b (a rate constraint on the mean squared force,
-  written in units of the budget so that J - 1 is dimensionless).
+  written in units of the budget so that J - 1 is dimensionless).  With ``force_measure=
+  "mean"`` the dual step measures J on the policy's *deterministic* action instead: the
+  mean over the rollout's scored steps of ((B clip(mu(o_t)))_T / F_b)^2, mu the policy's
+  mean action at the observation the step acted on and B the env's ``B_force`` (action ->
+  forces, N).
+  That is the thrust the suite scores (it evaluates the deterministic policy), whereas
+  the sampled one adds the exploration noise in quadrature: with the default log std -1
+  the noise alone is ~350 kN RMS on the crane (measured: plain PPO on Irregular, 166 kN
+  deterministic against 384 kN sampled over the steady window, 4 validation episodes), so
+  a budget on the sampled force barely sees the mean's. The per-step cost in the reward
+  stays the sampled (u_T / F_b)^2, whose gradient through the policy's log-probability
+  moves the mean (the noise's share is a constant offset at a given std).
 * ``"surge"``: mean over the scored steps of ((|X - X_eq| - m)^+ / X_b)^2 <= 1, X from
   ``info["state"][0]``, X_eq the env's ``x_eq``, X_b = ``surge_budget`` in m and m =
   ``surge_margin`` >= 0 in m: with m = 0 the RMS surge offset at most X_b; with m > 0 only
@@ -76,13 +87,16 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from offshore_gym.validators import check_choice, check_int, check_real
 
-__all__ = ["CONSTRAINTS", "EXTRA_CONSTRAINTS", "CostPenaltyVecEnv", "PPOLagrangian",
+__all__ = ["CONSTRAINTS", "EXTRA_CONSTRAINTS", "FORCE_MEASURES", "CostPenaltyVecEnv",
+           "PPOLagrangian",
            "check_budget", "check_extra", "empirical_cvar"]
 
 #: The constraint forms.
 CONSTRAINTS = ("episode", "rate", "cvar")
 #: The extra rate constraints (module docstring) and the unit of their budget.
 EXTRA_CONSTRAINTS = {"force": "kN", "surge": "m", "surge_cvar": "m"}
+#: How the dual step measures the force constraint's J (module docstring).
+FORCE_MEASURES = ("sampled", "mean")
 
 
 def check_budget(budget: Any) -> float:
@@ -163,6 +177,10 @@ class CostPenaltyVecEnv(VecEnvWrapper):
         self._seen = np.zeros(self.num_envs, dtype=bool)  # episode had a cost already
         self.episodes: deque[float] = deque(maxlen=check_int("window", window, 1))
         self.rollout_costs: list[float] = []
+        #: Per step since the last dual step, which envs were in the scored window (aligned
+        #: with the rollout buffer's observations: step t's flag is that of the action
+        #: taken at the observation stored for t).
+        self.scored_log: list[np.ndarray] = []
         self.env_seconds = 0.0
 
     def reset(self) -> np.ndarray:
@@ -179,6 +197,7 @@ class CostPenaltyVecEnv(VecEnvWrapper):
         raw = np.array([float(i.get("cost", 0.0)) for i in infos])
         self._steps += 1
         scored = self._steps > self.cost_start
+        self.scored_log.append(scored.copy())
         raw = raw * scored  # only the scored window counts
         if self.constraint == "episode":
             cost = raw * ~self._seen
@@ -285,6 +304,10 @@ class PPOLagrangian(PPO):
     force_lr, force_lambda_init : float
         eta >= 0 of its dual ascent (per rollout, on J - 1, dimensionless) and its lambda
         at the start, >= 0.
+    force_measure : {"sampled", "mean"}
+        J of the force constraint from the applied (sampled) thrust, or from the policy's
+        deterministic action on the rollout's observations (module docstring; not for a
+        residual learner, whose applied force is not its own action).
     surge_budget : float, optional
         X_b > 0, m: adds the ``"surge"`` rate constraint RMS(X - X_eq) over the scored
         window <= X_b.  Default none.
@@ -310,7 +333,8 @@ class PPOLagrangian(PPO):
                  lagrangian_init: float = 1.0, cost_window: int = 32, cost_start: int = 0,
                  cvar_level: float = 0.9, force_budget: float | None = None,
                  force_lr: float = 1.0, force_lambda_init: float = 0.0,
-                 surge_budget: float | None = None, surge_lr: float = 1.0,
+                 force_measure: str = "sampled", surge_budget: float | None = None,
+                 surge_lr: float = 1.0,
                  surge_lambda_init: float = 0.0, surge_margin: float = 0.0,
                  surge_cvar_budget: float | None = None, surge_cvar_lr: float = 1.0,
                  surge_cvar_lambda_init: float = 0.0, **kwargs: Any) -> None:
@@ -332,10 +356,27 @@ class PPOLagrangian(PPO):
             "surge": check_real("surge_lambda_init", surge_lambda_init, 0.0),
             "surge_cvar": check_real("surge_cvar_lambda_init", surge_cvar_lambda_init, 0.0)}
         self.surge_margin = check_real("surge_margin", surge_margin, 0.0)
+        self.force_measure = check_choice("force_measure", force_measure, FORCE_MEASURES)
         self.lagrangian_trace: list[dict[str, float]] = []
         super().__init__(policy, env, **kwargs)
         if self.env is not None:
             self.env = self._cost_wrapped(self.env)
+        if self.force_measure == "mean" and self.env is not None:
+            self._check_mean_force(self.env)
+
+    @staticmethod
+    def _check_mean_force(venv: VecEnv) -> None:
+        """``force_measure="mean"`` maps the policy's own action to the thrust: refuse an
+        env whose applied force is something else (the residual learner's base + correction)."""
+        from agents.learners.residual import ResidualVecEnv
+
+        inner: Any = venv
+        while inner is not None:
+            if isinstance(inner, ResidualVecEnv):
+                raise ValueError("force_measure='mean' needs the policy's action to be the "
+                                 "applied force; the env is wrapped in ResidualVecEnv (use "
+                                 "force_measure='sampled')")
+            inner = getattr(inner, "venv", None)
 
     def _cost_wrapped(self, venv: VecEnv) -> CostPenaltyVecEnv:
         if isinstance(venv, CostPenaltyVecEnv):
@@ -376,7 +417,10 @@ class PPOLagrangian(PPO):
                 env.nu = empirical_cvar(env.episodes, self.cvar_level)[0]
         row = {"timesteps": float(self.num_timesteps),
                "cost": float("nan") if jc is None else jc, "lambda": env.lam, "nu": env.nu}
-        for k, j in env.measured_extra().items():
+        measured = env.measured_extra()
+        if "force" in measured and getattr(self, "force_measure", "sampled") == "mean":
+            measured["force"] = self._mean_force_cost(env)
+        for k, j in measured.items():
             if j is not None:
                 env.extra_lam[k] = max(0.0, env.extra_lam[k] + self.extra_lr[k] * (j - 1.0))
                 self.logger.record(f"lagrangian/cost_{k}", j)
@@ -393,6 +437,23 @@ class PPOLagrangian(PPO):
         if jc is not None:
             self.logger.record("lagrangian/cost", jc)
         env.rollout_costs.clear()
+        env.scored_log.clear()
+
+    def _mean_force_cost(self, env: CostPenaltyVecEnv) -> float | None:
+        """J of the force constraint at the deterministic action: the mean over the last
+        rollout's scored steps of ((B clip(mu(o)))_T / F_b)^2 (None without any)."""
+        n_steps = self.rollout_buffer.buffer_size
+        if len(env.scored_log) < n_steps:
+            return None
+        mask = np.stack(env.scored_log[-n_steps:])  # (n_steps, n_envs)
+        if not mask.any():
+            return None
+        obs = np.asarray(self.rollout_buffer.observations)[mask]
+        action, _ = self.policy.predict(obs, deterministic=True)  # clipped to the space
+        b_force = np.asarray(env.get_attr("B_force")[0], dtype=np.float64)  # action -> N
+        thrust = np.asarray(action, dtype=np.float64).reshape(obs.shape[0], -1) @ b_force[0]
+        q = thrust / (1e3 * env.extra["force"])
+        return float(np.mean(q * q))
 
     def train(self) -> None:
         # the rollout just collected used the previous lambda; update it for the next one

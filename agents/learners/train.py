@@ -3,7 +3,7 @@
 ``agents/hyperparams/<algo>.yml`` holds, per env id, the PPO keys of ``agents/ppo.yml`` plus
 the learner's own (PPO-Lagrangian: ``budget``, ``constraint``, ``lagrangian_lr``,
 ``lagrangian_init``, ``cost_window``, ``cost_start``, ``cvar_level``, optionally the extra
-rate constraints ``force_budget``/``force_lr``/``force_lambda_init`` and
+rate constraints ``force_budget``/``force_lr``/``force_lambda_init``/``force_measure`` and
 ``surge_budget``/``surge_lr``/``surge_lambda_init``/``surge_margin``, ``surge_cvar_*``; the
 residual:
 ``residual_scale``, ``residual_base``).  :func:`train_learner` is a thin call into
@@ -37,7 +37,8 @@ HYPERPARAMS_DIR = Path(__file__).resolve().parents[1] / "hyperparams"
 #: PPOLagrangian's own keys (the extra rate constraints ``force_*`` / ``surge_*`` optional).
 _LAGRANGIAN_KEYS = ("budget", "constraint", "lagrangian_lr", "lagrangian_init", "cost_window",
                     "cost_start", "cvar_level", "force_budget", "force_lr",
-                    "force_lambda_init", "surge_budget", "surge_lr", "surge_lambda_init",
+                    "force_lambda_init", "force_measure", "surge_budget", "surge_lr",
+                    "surge_lambda_init",
                     "surge_margin", "surge_cvar_budget", "surge_cvar_lr",
                     "surge_cvar_lambda_init")
 #: Learner name -> (dotted class, hyperparameter file, the learner's own keys).

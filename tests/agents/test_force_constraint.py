@@ -8,6 +8,7 @@ import gymnasium
 import numpy as np
 import pytest
 from stable_baselines3.common.logger import configure
+from stable_baselines3.common.vec_env import VecEnvWrapper
 
 from agents.learners import CostPenaltyVecEnv, PPOLagrangian
 
@@ -220,3 +221,80 @@ def test_surge_cvar_cost_telescopes_to_the_episode_excess():
     assert sorted(env.x_episodes) == pytest.approx(sorted(z))
     assert env.measured_extra()["surge_cvar"] == pytest.approx(
         empirical_cvar(z, 0.75)[1] / 0.5)
+
+
+def _mean_force_model(log_std: float, seed: int = 3):
+    """A PPOLagrangian with ``force_measure="mean"`` on three real crane envs (one rollout
+    of 12 steps, the first 4 unscored), its policy's log std set to ``log_std``."""
+    import torch
+
+    from offshore_gym.envs import SB3VecEnvAdapter
+
+    venv = SB3VecEnvAdapter(gymnasium.make_vec(ENV_ID, num_envs=3,
+                                               vectorization_mode="vector_entry_point"))
+    model = PPOLagrangian("MlpPolicy", venv, budget=1.0, lagrangian_init=0.0,
+                          cost_start=4, force_budget=250.0, force_measure="mean",
+                          n_steps=12, batch_size=12, seed=seed, device="cpu",
+                          policy_kwargs={"net_arch": [8]})
+    model.set_logger(configure(None, []))
+    with torch.no_grad():
+        model.policy.log_std.fill_(log_std)
+        model.policy.action_net.weight.mul_(40.0)  # actions well away from 0, some clipped
+    _, callback = model._setup_learn(12, None)
+    model.collect_rollouts(model.env, callback, model.rollout_buffer, n_rollout_steps=12)
+    return model
+
+
+def test_mean_force_measure_equals_the_applied_thrust_of_a_deterministic_policy():
+    """With the exploration noise off (log std -30) the sampled action is the mean, so the
+    dual step's J at the deterministic action must equal the J of the applied thrust summed
+    from the infos, step for step aligned with the rollout buffer (a shift by one step
+    would compare different forces)."""
+    model = _mean_force_model(-30.0)
+    env = model.cost_env
+    assert len(env.scored_log) == 12 and env.extra_n["force"] == 8 * 3
+    sampled = env.measured_extra()["force"]
+    mean = model._mean_force_cost(env)
+    assert sampled > 0.05  # the 40x head gives hundreds of kN
+    assert mean == pytest.approx(sampled, rel=1e-5)  # float32 actions
+    model.dual_step()
+    row = model.lagrangian_trace[-1]
+    assert row["cost_force"] == pytest.approx(sampled, rel=1e-5)
+    assert row["lambda_force"] == pytest.approx(max(0.0, sampled - 1.0), rel=1e-5, abs=1e-9)
+    assert env.scored_log == []  # per rollout
+
+
+def test_mean_force_measure_leaves_out_the_exploration_noise():
+    """With log std 0 (noise std 1, the action space's width) the applied thrust carries
+    the noise and the sampled J exceeds the J at the mean action, which is the policy's
+    own: recomputed here from the buffer's scored observations."""
+    model = _mean_force_model(0.0)
+    env = model.cost_env
+    sampled, mean = env.measured_extra()["force"], model._mean_force_cost(env)
+    obs = model.rollout_buffer.observations[4:].reshape(-1, *model.observation_space.shape)
+    act, _ = model.policy.predict(obs, deterministic=True)
+    want = np.mean((np.clip(act, -1, 1) @ env.get_attr("B_force")[0][0] / 2.5e5) ** 2)
+    assert mean == pytest.approx(want, rel=1e-6)
+    assert sampled > mean * 1.2
+
+
+def test_mean_force_measure_is_named_when_bad_and_refused_on_a_residual_env():
+    costs, thrust, x = _scripted()
+    with pytest.raises(ValueError, match="force_measure.*'det'"):
+        PPOLagrangian("MlpPolicy", ScriptedForces(costs, thrust, x), n_steps=4, batch_size=4,
+                      device="cpu", force_budget=300.0, force_measure="det")
+    from agents.learners.residual import ResidualVecEnv
+
+    class Residual(ResidualVecEnv):  # only its class matters to the check
+        def __init__(self, venv):
+            VecEnvWrapper.__init__(self, venv)
+
+        def reset(self):
+            return self.venv.reset()
+
+        def step_wait(self):
+            return self.venv.step_wait()
+
+    with pytest.raises(ValueError, match="ResidualVecEnv"):
+        PPOLagrangian("MlpPolicy", Residual(ScriptedForces(costs, thrust, x)), n_steps=4,
+                      batch_size=4, device="cpu", force_budget=300.0, force_measure="mean")
