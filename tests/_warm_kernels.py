@@ -11,6 +11,10 @@ there as before; one already written here is loaded from the cache (numba writes
 files atomically).  Nothing here changes a result: the cache holds the code the test
 process would have compiled itself.
 
+After the simulator's variants it compiles the other kernels the suite reaches through a
+public class (``_OTHER``: the closed-loop LSL's ``closed_loop_run``, one signature for
+every sea and policy, first needed by ``tests/agents``).
+
 Run directly (``python tests/_warm_kernels.py``) it prints each variant with its time.
 """
 
@@ -18,6 +22,7 @@ from __future__ import annotations
 
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -56,17 +61,42 @@ def _warm(model: int, scheme: str, noise: str, parallel: bool, raw_phases: bool)
        np.zeros((0, sim.n_mech)), np.zeros(n, dtype=np.int64))
 
 
+def _warm_closed_loop() -> None:
+    """``analysis.risk.closed_loop_kernels.closed_loop_run`` through ClosedLoopLSL (its one
+    signature serves the linear feedback's whole horizon and the per-step policies)."""
+    import gymnasium
+
+    import offshore_gym  # noqa: F401 (registers the ids)
+    from analysis.risk.closed_loop import ClosedLoopLSL, LinearFeedback, policy_observations
+
+    env = gymnasium.make("OffshoreCrane-v0").unwrapped
+    task = env.task
+    obs = policy_observations(task, task.z_eq[None, :], np.zeros(1))
+    ClosedLoopLSL(env, LinearFeedback(np.zeros((task.n_act, task.n_mech))), 1.0)(obs)
+    env.close()
+
+
+#: Kernels other than the simulator's, (name, warm-up), in warm-up order (after those).
+_OTHER = (("closed_loop_run", _warm_closed_loop),)
+
+
 def main() -> int:
     variants = _variants()
-    print(f"variants {len(variants)}", flush=True)
+    print(f"variants {len(variants) + len(_OTHER)}", flush=True)
     start = time.perf_counter()
     for v in variants:
         t0 = time.perf_counter()
         _warm(*v)
         print(f"{v}: {time.perf_counter() - t0:.1f} s", flush=True)
+    for name, warm in _OTHER:  # printed as a tuple too: the session counts lines "(..."
+        t0 = time.perf_counter()
+        warm()
+        print(f"{(name,)}: {time.perf_counter() - t0:.1f} s", flush=True)
     print(f"finished in {time.perf_counter() - start:.1f} s", flush=True)
     return 0
 
 
 if __name__ == "__main__":
+    # the repository before tests/ (whose tests/analysis would shadow the analysis package)
+    sys.path[0] = str(Path(__file__).resolve().parents[1])
     sys.exit(main())

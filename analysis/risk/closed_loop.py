@@ -70,7 +70,7 @@ from offshore_gym.models import jacobian, pack_params, rhs
 from offshore_gym.rng import key_from_seed, normal, path_streams
 from offshore_gym.validators import check_choice, check_int, check_real
 
-from .closed_loop_kernels import advance_interval
+from .closed_loop_kernels import closed_loop_run
 from .observations import check_observations, event_task, observations_to_states
 from .sea_filter import SEA_ORDERS, sea_filter
 
@@ -360,8 +360,10 @@ class ClosedLoopLSL:
         operating point; measured on 96 LimitedTagline states, 1, 2 and 8 give Brier scores
         within 3 %).
     kernel : bool
-        Integrate with the numba kernel (:mod:`.closed_loop_kernels`); False: the NumPy
-        reference (the same equations, batched arrays).
+        Run the control loop in the numba kernel (:func:`~.closed_loop_kernels.
+        closed_loop_run`: a :class:`LinearFeedback`'s whole horizon in one call, another
+        policy's one control interval per call, linearized in Python, batched); False: the
+        NumPy reference (the same equations, batched arrays, per interval).
     crossing : {"rice", "peak"}
         How the instantaneous masses become the probability of any exceedance.
     sea_order : {2, 4}
@@ -424,6 +426,12 @@ class ClosedLoopLSL:
         self._scale = np.concatenate([task.reference_scale,
                                       _force_scale(task.B_force), extra])
         self._col_a = task.alpha_col
+        # the kernel's constants (closed_loop_run)
+        self._obs_high = np.ascontiguousarray(task.obs_high[:n], dtype=np.float64)
+        self._z_eq = np.ascontiguousarray(task.z_eq, dtype=np.float64)
+        self._bf = np.ascontiguousarray(task.B_force, dtype=np.float64)
+        self._limits = np.array([task.x_crit, task.alpha_crit if self._col_a >= 0 else 0.0,
+                                 float(self._col_a)])
 
     def __repr__(self) -> str:
         sea = "white" if self.sea is None else self.sea.kind
@@ -442,6 +450,8 @@ class ClosedLoopLSL:
         task = self.task
         obs = check_observations(task, obs)
         z0, phi = observations_to_states(task, obs)
+        if self.kernel:
+            return self._profile_kernel(z0, phi)
         big, n, m = obs.shape[0], self._n, self._m
         # the carried state x = (z, s): z known, s ~ N(0, P_s) independent of z
         mu = np.concatenate([z0, np.zeros((big, m))], axis=1)
@@ -462,16 +472,8 @@ class ClosedLoopLSL:
         _, rate_prev = self._masses(z0, cov[:, :n, :n])
         for _k in range(self.n_h):
             y_mu, y_cov = self._hold(mu, cov, t)
-            if self.kernel:
-                bad = advance_interval(y_mu, y_cov, t, h, self.substeps, self._p, self._wave,
-                                       self.eps, self._sea, self._rule[0], self._rule[1],
-                                       self._scale)
-                if bad >= 0:
-                    raise FloatingPointError(f"ClosedLoopLSL: the Gaussian of observation {bad} "
-                                             "became non-finite")
-            else:
-                for _j in range(self.substeps):
-                    y_mu, y_cov = self._rk4(y_mu, y_cov, t + _j * h, h)
+            for _j in range(self.substeps):
+                y_mu, y_cov = self._rk4(y_mu, y_cov, t + _j * h, h)
             t = t + t_c
             p, rate = self._masses(y_mu[:, :n], y_cov[:, :n, :n])
             lam += 0.5 * t_c * (rate + rate_prev)
@@ -484,11 +486,50 @@ class ClosedLoopLSL:
             means.append(mu[:, :n].copy())
             stds.append(np.sqrt(np.maximum(np.einsum("nii->ni", cov[:, :n, :n]), 0.0)))
             sea_std.append(force_std(cov))
+        return self._result(peak, lam, np.stack(means), np.stack(stds), np.stack(sea_std))
+
+    def _result(self, peak: np.ndarray, lam: np.ndarray, means: np.ndarray, stds: np.ndarray,
+                sea_std: np.ndarray) -> dict[str, np.ndarray]:
         rice = np.maximum(peak, 1.0 - np.exp(-lam))
         risk = rice if self.crossing == "rice" else peak
         return {"risk": np.clip(risk, 0.0, 1.0), "peak": peak, "crossings": lam,
-                "mean": np.stack(means), "std": np.stack(stds),
-                "sea_force_std": np.stack(sea_std)}
+                "mean": means, "std": stds, "sea_force_std": sea_std}
+
+    def _profile_kernel(self, z0: np.ndarray, phi: np.ndarray) -> dict[str, np.ndarray]:
+        """:meth:`profile` by :func:`~.closed_loop_kernels.closed_loop_run`: a linear
+        feedback's whole horizon in one call, another policy's one control interval per
+        call (linearized here, batched, at the means the kernel carries)."""
+        task = self.task
+        big, n, m, n_h = z0.shape[0], self._n, self._m, self.n_h
+        mu = np.zeros((big, n + m))
+        mu[:, :n] = z0
+        cov = np.zeros((big, n + m, n + m))
+        cov[:, n:, n:] = self._sea_cov
+        t = np.array(phi / task.omega, dtype=np.float64)
+        peak, lam, rate_prev = np.empty(big), np.empty(big), np.empty(big)
+        means, stds = np.empty((n_h + 1, big, n)), np.empty((n_h + 1, big, n))
+        sea_std = np.empty((n_h + 1, big))
+        n_act = task.n_act
+        if isinstance(self.policy, LinearFeedback):  # exactly linear: no Python per interval
+            gains = np.ascontiguousarray(np.hstack([self.policy.K, self.policy.K_w]))
+            ranges = [(0, n_h, np.empty((0, n_act)), np.empty((0, n_act, n)))]
+        else:
+            gains = np.empty((0, n + 2))
+            ranges = ((k, k + 1, None, None) for k in range(n_h))
+        for k0, k1, v, jac in ranges:
+            if v is None:
+                v, jac = self._linearized(mu[:, :n], t)
+            bad = closed_loop_run(mu, cov, t, k0, k1, v, jac, gains, task.obs_index,
+                                  self._obs_high, task.omega, self._z_eq, self._bf,
+                                  self._limits, task.control_interval,
+                                  task.control_interval / self.substeps, self.substeps,
+                                  self._p, self._wave, self.eps, self._sea, self._rule[0],
+                                  self._rule[1], self._scale, peak, lam, rate_prev, means,
+                                  stds, sea_std)
+            if bad >= 0:
+                raise FloatingPointError(f"ClosedLoopLSL: the Gaussian of observation {bad} "
+                                         "became non-finite")
+        return self._result(peak, lam, means, stds, sea_std)
 
     def _start_outside(self, z: np.ndarray) -> np.ndarray:
         task = self.task
@@ -513,6 +554,18 @@ class ClosedLoopLSL:
                                 cov[:, a, av], task.alpha_crit)
         return 1.0 - (1.0 - p_x) * (1.0 - p_a), r_x + r_a
 
+    def _linearized(self, z: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The policy's (v (N, n_act), J (N, n_act, n_mech)) at the means z (N, n_mech) at
+        times t, as C-contiguous float64 (the kernel's arguments)."""
+        task = self.task
+        v, jac = self.policy.linearize(policy_observations(task, z, t))
+        v = np.ascontiguousarray(v, dtype=np.float64).reshape(z.shape[0], task.n_act)
+        jac = np.ascontiguousarray(jac, dtype=np.float64).reshape(z.shape[0], task.n_act,
+                                                                  self._n)
+        if not (np.all(np.isfinite(v)) and np.all(np.isfinite(jac))):
+            raise PolicyOutputError("policy returned a non-finite action or Jacobian")
+        return v, jac
+
     def _hold(self, mu: np.ndarray, cov: np.ndarray,
               t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The augmented Gaussian (z, u, s) of the carried one (z, s) at a control step: the
@@ -520,12 +573,7 @@ class ClosedLoopLSL:
         docstring); the policy sees z only."""
         task = self.task
         n, m = self._n, self._m
-        obs = policy_observations(task, mu[:, :n], t)
-        v, jac_user = self.policy.linearize(obs)
-        v = np.asarray(v, dtype=np.float64).reshape(mu.shape[0], task.n_act)
-        jac_user = np.asarray(jac_user, dtype=np.float64)
-        if not (np.all(np.isfinite(v)) and np.all(np.isfinite(jac_user))):
-            raise PolicyOutputError("policy returned a non-finite action or Jacobian")
+        v, jac_user = self._linearized(mu[:, :n], t)
         jac = np.zeros((mu.shape[0], task.n_act, n + m))  # d v / d (z, s), kernel order
         jac[:, :, task.obs_index] = jac_user
         pj = cov @ np.swapaxes(jac, 1, 2)  # Cov(z, v) (N, n, n_act)
