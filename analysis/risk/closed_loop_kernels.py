@@ -56,7 +56,7 @@ _SQRT1_2 = math.sqrt(0.5)
 @keyed_njit(_SOURCES, cache=True)
 def _stage(key):
     def _stage(mu, cov, t, p, wave, eps, sea, nodes, wts, scale, work, sc, chol, pts, zq, uq,
-               fvec, f, jac, bmat, dmu, dcov, amat, ap):
+               fvec, f, jac, bmat, dmu, dcov, amat, ap, acc, cols):
         _cache_tag = key  # noqa: F841  (a closure cell: part of numba's cache key)
         d = mu.shape[0]
         m = sea.shape[0]
@@ -84,12 +84,16 @@ def _stage(key):
             sc[n + 2, n + 2] = s / (scale[n + 2] * scale[n + 2])
         chol_psd(sc, chol)
         force = wave[0] * math.cos(wave[2] * t) + wave[1] * math.sin(wave[2] * t) + wave[3]
-        for k in range(q):
+        for k in range(q):  # the nodes' zero entries skipped (the unscented rule's most)
             for i in range(r):
-                s = 0.0
-                for j in range(i + 1):
-                    s += chol[i, j] * nodes[k, j]
-                pts[k, i] = (mu[i] if i < n + 2 else fmean) + scale[i] * s
+                acc[i] = 0.0
+            for j in range(r):
+                nk = nodes[k, j]
+                if nk != 0.0:
+                    for i in range(j, r):
+                        acc[i] += chol[i, j] * nk
+            for i in range(r):
+                pts[k, i] = (mu[i] if i < n + 2 else fmean) + scale[i] * acc[i]
             for i in range(n):
                 zq[k, i] = pts[k, i]
             uq[k, 0] = pts[k, n]
@@ -101,18 +105,24 @@ def _stage(key):
         amat[:, :] = 0.0
         work[:, :] = 0.0  # Q
         e2 = eps * eps
+        for i in range(n):
+            acc[i] = 0.0  # E[df_i / df_e]
         for k in range(q):
             w = wts[k]
             for i in range(n):
                 dmu[i] += w * f[k, i]
-                gi = w * e2 * bmat[k, i, 0]
                 for j in range(n):
                     amat[i, j] += w * jac[k, i, j]
-                    work[i, j] += gi * bmat[k, j, 0]
+                if e2 != 0.0:  # white noise on the surge force (0 with a sea filter)
+                    gi = w * e2 * bmat[k, i, 0]
+                    for j in range(n):
+                        work[i, j] += gi * bmat[k, j, 0]
                 amat[i, n] += w * bmat[k, i, 1]
                 amat[i, n + 1] += w * bmat[k, i, 2]
-                for a in range(m):
-                    amat[i, n + 2 + a] += w * bmat[k, i, 0] * sea[a, m + 1]
+                acc[i] += w * bmat[k, i, 0]
+        for i in range(n):
+            for a in range(m):
+                amat[i, n + 2 + a] = acc[i] * sea[a, m + 1]
         for a in range(m):
             for b in range(m):
                 amat[n + 2 + a, n + 2 + b] = sea[a, b]
@@ -121,16 +131,22 @@ def _stage(key):
             for b in range(m):
                 s += sea[a, b] * mu[n + 2 + b]
             dmu[n + 2 + a] = s
-        # dP/dt = Q + A P + (A P)^T, A P over A's nonzero blocks only: the held forces' rows
-        # are zero, the sea rows see the sea columns only (as the reference's pa + pa^T)
+        # dP/dt = Q + A P + (A P)^T, A P over A's nonzero entries only (in increasing
+        # column order, as the dense sum): the held forces' rows are zero, the sea rows see
+        # the sea columns only, the kinematic rows one velocity each
         for i in range(d):
-            k0 = 0 if i < n else n + 2
+            nc = 0
+            for k in range(d):
+                if amat[i, k] != 0.0:
+                    cols[nc] = k
+                    nc += 1
             for j in range(d):
-                s = 0.0
-                if i < n or i >= n + 2:
-                    for k in range(k0, d):
-                        s += amat[i, k] * cov[k, j]
-                ap[i, j] = s
+                ap[i, j] = 0.0
+            for c in range(nc):
+                k = cols[c]
+                a_ik = amat[i, k]
+                for j in range(d):
+                    ap[i, j] += a_ik * cov[k, j]
         for i in range(d):
             for j in range(d):
                 dcov[i, j] = work[i, j] + ap[i, j] + ap[j, i]
@@ -147,7 +163,8 @@ def _workspace(key):
         return (np.empty((d, d)), np.empty((r, r)), np.zeros((r, r)), np.empty((q, r)),
                 np.empty((q, n)), np.empty((q, 2)), np.empty(q), np.empty((q, n)),
                 np.empty((q, n, n)), np.empty((q, n, 3)), np.zeros((d, d)), np.empty((d, d)),
-                np.empty((4, d)), np.empty((4, d, d)), np.empty(d), np.empty((d, d)))
+                np.empty((4, d)), np.empty((4, d, d)), np.empty(d), np.empty((d, d)),
+                np.empty(max(d, r)), np.empty(d, dtype=np.int64))
     return _workspace
 
 
@@ -157,8 +174,8 @@ def _advance_row(key):
         """RK4 over ``n_sub`` steps of ``h`` seconds of one augmented Gaussian (in place):
         ``y_mu`` (d,), ``y_cov`` (d, d) from time ``tt``; ``ws`` of :func:`_workspace`."""
         _cache_tag = key  # noqa: F841  (a closure cell: part of numba's cache key)
-        (work, sc, chol, pts, zq, uq, fvec, f, jac, bmat, amat, ap, km, kp, mu_s,
-         cov_s) = ws
+        (work, sc, chol, pts, zq, uq, fvec, f, jac, bmat, amat, ap, km, kp, mu_s, cov_s, acc,
+         cols) = ws
         d = y_mu.shape[0]
         for _s in range(n_sub):
             for stage in range(4):
@@ -169,7 +186,8 @@ def _advance_row(key):
                         cov_s[i, j] = y_cov[i, j] + (c * kp[stage - 1, i, j] if stage
                                                      else 0.0)
                 _stage(mu_s, cov_s, tt + c, p, wave, eps, sea, nodes, wts, scale, work, sc,
-                       chol, pts, zq, uq, fvec, f, jac, bmat, km[stage], kp[stage], amat, ap)
+                       chol, pts, zq, uq, fvec, f, jac, bmat, km[stage], kp[stage], amat, ap,
+                       acc, cols)
             for i in range(d):
                 y_mu[i] += h / 6.0 * (km[0, i] + 2.0 * km[1, i] + 2.0 * km[2, i] + km[3, i])
                 for j in range(d):
