@@ -20,7 +20,8 @@ the cores are busy (measured: 5 ms against 0.3 ms per 256-state forward pass at 
 while torch runs them on its own thread setting (``offshore_gym.parallel.set_torch_threads``).
 The torch path fuses what it can (``addmm`` for W h + b, one ``addcmul`` for 1 - tanh^2,
 each backward product one 2-D GEMM over the N n_act rows) and converts the fixed input
-scale once: 165 against 230 us per call of 16 states, 430 against 505 us for 256
+scale once, keeps views of float32 weights (live: W^T and the column cut are views): 150
+against 230 us per call of 16 states, 430 against 505 us for 256
 (Irregular PPO s2, [64, 64] tanh, one thread, load ~2.6; the Jacobian agrees with the
 earlier operations to 1e-7 of its largest entry, float32 rounding).
 
@@ -90,6 +91,7 @@ class MLPPolicy:
         self.n_mech = check_int("n_mech", n_mech, 1)
         self.n_act = width
         self._scale_t: Any = None  # the torch path's float32 input scale, converted once
+        self._plan: Any = None  # and its views of float32 tensor weights (_torch_plan)
 
     def _torch(self) -> Any:
         """The torch module if the weights are torch tensors (computed in torch, float32,
@@ -140,8 +142,7 @@ class MLPPolicy:
         if torch is None:
             return self._linearize(obs)
         with torch.no_grad():
-            v, jac = self._linearize_torch(torch, obs)
-            return self._numpy(v), self._numpy(jac)
+            return self._linearize_torch(torch, obs)
 
     def _linearize(self, obs: np.ndarray) -> tuple[Any, Any]:
         v, slopes, arr = self._forward(obs, True)
@@ -154,25 +155,38 @@ class MLPPolicy:
             jac = (jac * d[:, None, :]) @ arr(w)
         return v, ((jac * slopes[0][:, None, :]) @ w1) * inv
 
-    def _linearize_torch(self, torch: Any, obs: np.ndarray) -> tuple[Any, Any]:
-        """:meth:`_linearize` in torch with fewer, fused operations (addmm for W h + b, one
-        addcmul for tanh' = 1 - h^2, in-place slopes in the backward sweep), the weights
-        read from the live tensors (float32 copies only of other arrays) and the input
-        scale converted once."""
+    def _torch_plan(self, torch: Any) -> tuple[Any, Any, Any, list[tuple[Any, Any, Any]]]:
+        """(scale, 1 / scale[:n_mech], 1, [(W, W^T, b)] with the first W cut to its n_mech
+        columns), float32 tensors.  Weights that are float32 tensors are used as given --
+        the cached W^T and column cut are views of them, so a weight updated in place (a
+        policy being trained) shows at the next call; other weights are converted at each
+        call.  The input scale is fixed (not a trained weight) and converted once."""
         def arr(x: Any) -> Any:
             if isinstance(x, torch.Tensor) and x.dtype == torch.float32:
                 return x
             return torch.as_tensor(x, dtype=torch.float32)
 
-        if self._scale_t is None:  # the input scale is fixed (not a trained weight)
+        if self._scale_t is None:
             scale = arr(self.in_scale)
             self._scale_t = (scale, 1.0 / scale[: self.n_mech], torch.ones(()))
-        scale, inv, one = self._scale_t
+        if self._plan is not None:
+            return (*self._scale_t, self._plan)
+        plan = [(w, w.T, b) for w, b in ((arr(w), arr(b)) for w, b in self.layers)]
+        plan[0] = (plan[0][0][:, : self.n_mech], plan[0][1], plan[0][2])
+        if all(isinstance(x, torch.Tensor) and x.dtype == torch.float32
+               for layer in self.layers for x in layer):
+            self._plan = plan
+        return (*self._scale_t, plan)
+
+    def _linearize_torch(self, torch: Any, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`_linearize` in torch with fewer, fused operations (addmm for W h + b, one
+        addcmul for tanh' = 1 - h^2, each backward product one 2-D GEMM), the weights read
+        live (:meth:`_torch_plan`); float64 NumPy results."""
+        scale, inv, one, plan = self._torch_plan(torch)
         h = torch.as_tensor(np.atleast_2d(obs), dtype=torch.float32) / scale
-        weights, slopes = [], []
-        for w, b in self.layers[:-1]:
-            weights.append(arr(w))
-            z = torch.addmm(arr(b), h, weights[-1].T)
+        slopes = []
+        for _, w_t, b in plan[:-1]:
+            z = torch.addmm(b, h, w_t)
             if self.activation == "tanh":
                 h = torch.tanh(z)
                 slopes.append(torch.addcmul(one, h, h, value=-1.0))  # 1 - h^2
@@ -183,18 +197,19 @@ class MLPPolicy:
             else:
                 h = z
                 slopes.append(None)
-        w_last = arr(self.layers[-1][0])
-        v = torch.addmm(arr(self.layers[-1][1]), h, w_last.T)
-        if not weights:
-            w1 = w_last[:, : self.n_mech] * inv
-            return v, w1[None].expand(v.shape[0], *w1.shape)
-        weights[0] = weights[0][:, : self.n_mech]
+        w_last, w_last_t, b_last = plan[-1]
+        v = torch.addmm(b_last, h, w_last_t)
         big, n_act = v.shape
-        jac = w_last.expand(big, *w_last.shape)  # (N, n_act, width)
-        for w, d in zip(reversed(weights), reversed(slopes), strict=True):
-            g = jac if d is None else jac * d[:, None, :]
-            jac = torch.mm(g.reshape(big * n_act, w.shape[0]), w).view(big, n_act, -1)
-        return v, jac.mul_(inv)
+        if len(plan) == 1:
+            jac = (w_last * inv)[None].expand(big, n_act, self.n_mech)
+        else:
+            jac = w_last.expand(big, n_act, w_last.shape[1])  # (N, n_act, width)
+            for (w, _, _), d in zip(reversed(plan[:-1]), reversed(slopes), strict=True):
+                g = jac if d is None else jac * d[:, None, :]
+                jac = torch.mm(g.reshape(big * n_act, w.shape[0]), w).view(big, n_act, -1)
+            jac = jac.mul_(inv)
+        return (np.asarray(v.numpy(), dtype=np.float64),
+                np.asarray(jac.numpy(), dtype=np.float64))
 
     def __repr__(self) -> str:
         widths = [np.shape(w)[0] for w, _ in self.layers]
