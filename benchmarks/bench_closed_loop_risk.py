@@ -20,7 +20,9 @@ state.  Metrics: Brier score on all states and on the uncertain ones (0.05 < q <
 a Bernoulli(q) outcome, mean(p^2 - 2 p q + q) as in :mod:`analysis.risk.calibration`, and
 its excess over the irreducible mean q (1 - q), i.e. mean (p - q)^2 --,
 AUC (label q > 1/2, and on the uncertain states label q > median), cost per state in a
-batch of 256 (process CPU time and wall time; the machine is shared).  On a JONSWAP task
+batch of 256 (process CPU time and wall time; the machine is shared), and for the
+closed-loop LSL the median CPU per state over 7 interleaved rounds in calls of 256 and
+of 16 states.  On a JONSWAP task
 the closed-loop LSL's CPU is also given as a ratio to the same policy's LSL on the
 white-noise LimitedTagline sea, all timed interleaved (medians of 7 rounds of one batch).
 
@@ -78,19 +80,23 @@ def cost_per_state(fn: object, obs: np.ndarray, repeat: int) -> dict[str, float]
             "wall_s_per_state": (time.perf_counter() - w0) / n}
 
 
-def interleaved_cpu(fns: dict[str, object], obs: np.ndarray, rounds: int = 7) -> dict[str, float]:
-    """Median CPU seconds per state of each of ``fns`` on one batch of 256 states, the
-    functions timed in turn within each of ``rounds`` rounds, so that a change of the
-    machine's load in between hits all of them alike."""
-    batch = obs[:256]
+def interleaved_cpu(fns: dict[str, object], obs: np.ndarray, rounds: int = 7,
+                    batch: int = 256) -> dict[str, float]:
+    """Median CPU seconds per state of each of ``fns`` on the first 256 states, given in
+    calls of ``batch`` states (256: one call; 16: sixteen, as the shaping wrappers call it
+    with 16 envs), the functions timed in turn within each of ``rounds`` rounds, so that a
+    change of the machine's load in between hits all of them alike."""
+    states = obs[:256]
+    chunks = [states[i:i + batch] for i in range(0, states.shape[0], batch)]
     for fn in fns.values():
         fn(obs[:2])
     times: dict[str, list[float]] = {k: [] for k in fns}
     for _ in range(rounds):
         for k, fn in fns.items():
             c0 = time.process_time()
-            fn(batch)
-            times[k].append((time.process_time() - c0) / batch.shape[0])
+            for chunk in chunks:
+                fn(chunk)
+            times[k].append((time.process_time() - c0) / states.shape[0])
     return {k: float(np.median(v)) for k, v in times.items()}
 
 
@@ -195,6 +201,15 @@ def main() -> None:
               f"{rows[name]['mae_uncertain']:.3f} AUC {rows[name]['auc_q>0.5']:.3f} "
               f"cpu/state {cost['cpu_s_per_state'] * 1e3:.3f} ms wall "
               f"{cost['wall_s_per_state'] * 1e3:.3f} ms", flush=True)
+    # the closed-loop LSL's CPU per state in calls of 256 and of 16 states (the shaping
+    # wrappers' n_envs), interleaved, medians of 7 rounds
+    lsl_names = [k for k in estimators if k.startswith("closed-loop LSL")]
+    for b in (256, 16):
+        med = interleaved_cpu({k: estimators[k] for k in lsl_names}, obs, batch=b)
+        for name, c in med.items():
+            rows[name][f"cpu_s_per_state_median_batch{b}"] = c
+            print(f"{name:36s} CPU {c * 1e3:.3f} ms per state in calls of {b} states "
+                  f"(median of 7 rounds)", flush=True)
     ref_cost = None
     if jonswap:  # CPU against the same policy's LSL on the white-noise LimitedTagline sea,
         # timed interleaved with it (medians of 7 rounds of one batch of 256 each)
