@@ -510,7 +510,8 @@ class ClosedLoopLSL:
         means, stds = np.empty((n_h + 1, big, n)), np.empty((n_h + 1, big, n))
         sea_std = np.empty((n_h + 1, big))
         n_act = task.n_act
-        if isinstance(self.policy, LinearFeedback):  # exactly linear: no Python per interval
+        # exactly linear (LinearFeedback's own linearize): no Python per interval
+        if getattr(type(self.policy), "linearize", None) is LinearFeedback.linearize:
             gains = np.ascontiguousarray(np.hstack([self.policy.K, self.policy.K_w]))
             ranges = [(0, n_h, np.empty((0, n_act)), np.empty((0, n_act, n)))]
         else:
