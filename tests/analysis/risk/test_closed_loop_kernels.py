@@ -133,3 +133,20 @@ def test_start_outside_the_limits_counts_at_once():
     _close(fast, ref)
     env.close()
 
+
+
+def test_a_subclass_with_its_own_linearize_is_linearized_per_step():
+    # the one-call horizon is for LinearFeedback's own linearize; a subclass that changes
+    # it (here: twice the gain in the linearization only) must be served per step
+    class Doubled(LinearFeedback):
+        def linearize(self, obs):
+            v, jac = super().linearize(obs)
+            return 2.0 * v, 2.0 * jac
+
+    env = _env("white")
+    obs = _obs(env.task, 6, seed=6)
+    got = ClosedLoopLSL(env, Doubled(K, K_W), 6.0).profile(obs)
+    _close(got, ClosedLoopLSL(env, LinearFeedback(2.0 * K, 2.0 * K_W), 6.0).profile(obs))
+    assert not np.allclose(got["mean"], ClosedLoopLSL(env, LinearFeedback(K, K_W), 6.0)
+                           .profile(obs)["mean"])
+    env.close()
