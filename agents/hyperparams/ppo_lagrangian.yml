@@ -43,4 +43,7 @@ OffshoreCraneLimitedTagline-v1: &crane_task
   cost_window: 32
   cost_start: 100
 OffshoreCraneIrregular-v1: *crane_task
+# Mismatch: the nominal plant in the task's sea, as the plain PPOs of the suite (the CVaR
+# learner's entry is in ppo_lagrangian_suite.yml)
+OffshoreCraneMismatch-v1: *crane_task
 OffshoreCrane-v0: *crane_task

@@ -29,7 +29,8 @@ RISK_POLICIES = ("lqr_ff", "lqr", "self")
 #: Default horizon of the shaping risk, s: 30 s is ~2.7 pendulum periods (11 s) and ~4 wave
 #: periods (8 s), inside the 50 s that gamma = 0.99 discounts over at 0.5 s steps; it is
 #: the horizon the closed-loop LSL is calibrated at against Monte Carlo clones (README,
-#: issue 12), at 0.7-0.8 ms per state in batches of 256 (~23 ms per call of 16 states).
+#: issue 12), at 0.6-0.8 ms per state for the LQR+ff in calls of 256 or of 16 states (the
+#: one-kernel control loop, README "Closed-loop risk calibration").
 DEFAULT_RISK_HORIZON = 30.0
 
 
