@@ -511,8 +511,12 @@ class ClosedLoopLSL:
         sea_std = np.empty((n_h + 1, big))
         n_act = task.n_act
         # exactly linear (LinearFeedback's own linearize): no Python per interval
-        if getattr(type(self.policy), "linearize", None) is LinearFeedback.linearize:
+        if _one_call(self.policy):
             gains = np.ascontiguousarray(np.hstack([self.policy.K, self.policy.K_w]))
+            if gains.shape != (n_act, n + 2):  # the kernel reads gains[n_act, n + 2]
+                raise ValueError(f"policy: expected K ({n_act}, {n}) and K_w ({n_act}, 2) "
+                                 f"for this env, got K {self.policy.K.shape} and K_w "
+                                 f"{self.policy.K_w.shape}")
             ranges = [(0, n_h, np.empty((0, n_act)), np.empty((0, n_act, n)))]
         else:
             gains = np.empty((0, n + 2))
@@ -560,9 +564,13 @@ class ClosedLoopLSL:
         times t, as C-contiguous float64 (the kernel's arguments)."""
         task = self.task
         v, jac = self.policy.linearize(policy_observations(task, z, t))
-        v = np.ascontiguousarray(v, dtype=np.float64).reshape(z.shape[0], task.n_act)
-        jac = np.ascontiguousarray(jac, dtype=np.float64).reshape(z.shape[0], task.n_act,
-                                                                  self._n)
+        v = np.ascontiguousarray(v, dtype=np.float64)
+        jac = np.ascontiguousarray(jac, dtype=np.float64)
+        big, n_act, n = z.shape[0], task.n_act, self._n
+        if v.size != big * n_act or jac.size != big * n_act * n:
+            raise ValueError(f"policy.linearize: expected v ({big}, {n_act}) and J ({big}, "
+                             f"{n_act}, {n}) for this env, got v {v.shape} and J {jac.shape}")
+        v, jac = v.reshape(big, n_act), jac.reshape(big, n_act, n)
         if not (np.all(np.isfinite(v)) and np.all(np.isfinite(jac))):
             raise PolicyOutputError("policy returned a non-finite action or Jacobian")
         return v, jac
@@ -646,6 +654,17 @@ class ClosedLoopLSL:
         k4m, k4p = self._rates(mu + h * k3m, cov + h * k3p, t + h)
         return (mu + h / 6.0 * (k1m + 2 * k2m + 2 * k3m + k4m),
                 cov + h / 6.0 * (k1p + 2 * k2p + 2 * k3p + k4p))
+
+
+def _one_call(policy: Any) -> bool:
+    """Whether the kernel may run the policy's whole horizon from its gains: a
+    :class:`LinearFeedback` whose linearization and pre-clip action are the class's own (a
+    subclass or an instance overriding either is linearized per control step)."""
+    own = vars(policy) if hasattr(policy, "__dict__") else {}
+    return (isinstance(policy, LinearFeedback)
+            and type(policy).linearize is LinearFeedback.linearize
+            and type(policy).pre_clip is LinearFeedback.pre_clip
+            and "linearize" not in own and "pre_clip" not in own)
 
 
 def _psd_root(cov: np.ndarray, scale: np.ndarray) -> np.ndarray:

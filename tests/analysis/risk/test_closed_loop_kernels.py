@@ -150,3 +150,35 @@ def test_a_subclass_with_its_own_linearize_is_linearized_per_step():
     assert not np.allclose(got["mean"], ClosedLoopLSL(env, LinearFeedback(K, K_W), 6.0)
                            .profile(obs)["mean"])
     env.close()
+
+
+@pytest.mark.parametrize("kernel", [True, False])
+@pytest.mark.parametrize("k", [np.array([[0.3, 0.5]]), K[:1], np.vstack([K, K[:1]])])
+def test_a_feedback_of_another_shape_is_a_named_error_in_both_modes(k, kernel):
+    # the crane needs K (2, 4): a barge gain (1, 2), one actuator (1, 4) or three (3, 4)
+    # made the one-call kernel read past the gains (a number or a non-finite Gaussian)
+    env = _env("white")
+    obs = _obs(env.task, 3, seed=7)
+    with pytest.raises(ValueError, match=r"expected .*2, 4\)"):
+        ClosedLoopLSL(env, LinearFeedback(k), 4.0, kernel=kernel)(obs)
+    env.close()
+
+
+def test_a_feedback_whose_pre_clip_is_overridden_is_linearized_per_step():
+    # LinearFeedback.linearize reads self.pre_clip: a subclass adding an offset there (or an
+    # instance whose pre_clip is replaced) is not the gains alone, so it is served per step
+    class Offset(LinearFeedback):
+        def pre_clip(self, obs):
+            return super().pre_clip(obs) + 0.3
+
+    env = _env("white")
+    obs = _obs(env.task, 5, seed=8)
+    pol = Offset(K, K_W)
+    got = ClosedLoopLSL(env, pol, 6.0).profile(obs)
+    _close(got, ClosedLoopLSL(env, pol, 6.0, kernel=False).profile(obs))
+    inst = LinearFeedback(K, K_W)
+    inst.pre_clip = pol.pre_clip
+    _close(ClosedLoopLSL(env, inst, 6.0).profile(obs), got)
+    assert not np.allclose(got["mean"], ClosedLoopLSL(env, LinearFeedback(K, K_W), 6.0)
+                           .profile(obs)["mean"])
+    env.close()
