@@ -159,8 +159,9 @@ class MLPPolicy:
         """(scale, 1 / scale[:n_mech], 1, [(W, W^T, b)] with the first W cut to its n_mech
         columns), float32 tensors.  Weights that are float32 tensors are used as given --
         the cached W^T and column cut are views of them, so a weight updated in place (a
-        policy being trained) shows at the next call; other weights are converted at each
-        call.  The input scale is fixed (not a trained weight) and converted once."""
+        policy being trained) shows at the next call, and the views are made again when
+        ``layers`` holds other tensors or a tensor other memory; other weights are converted
+        at each call.  The input scale is fixed (not a trained weight) and converted once."""
         def arr(x: Any) -> Any:
             if isinstance(x, torch.Tensor) and x.dtype == torch.float32:
                 return x
@@ -169,13 +170,17 @@ class MLPPolicy:
         if self._scale_t is None:
             scale = arr(self.in_scale)
             self._scale_t = (scale, 1.0 / scale[: self.n_mech], torch.ones(()))
-        if self._plan is not None:
-            return (*self._scale_t, self._plan)
+        given = [x for layer in self.layers for x in layer]
+        if self._plan is not None and len(given) == len(self._plan[1]) and all(
+                x is y and x.data_ptr() == ptr
+                for x, (y, ptr) in zip(given, self._plan[1], strict=True)):
+            return (*self._scale_t, self._plan[0])
         plan = [(w, w.T, b) for w, b in ((arr(w), arr(b)) for w, b in self.layers)]
         plan[0] = (plan[0][0][:, : self.n_mech], plan[0][1], plan[0][2])
-        if all(isinstance(x, torch.Tensor) and x.dtype == torch.float32
-               for layer in self.layers for x in layer):
-            self._plan = plan
+        if all(isinstance(x, torch.Tensor) and x.dtype == torch.float32 for x in given):
+            # kept while the same tensors over the same memory are given (an entry of
+            # ``layers`` replaced, or a tensor's storage swapped, builds it again)
+            self._plan = (plan, [(x, x.data_ptr()) for x in given])
         return (*self._scale_t, plan)
 
     def _linearize_torch(self, torch: Any, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -53,3 +53,27 @@ def test_torch_path_reads_live_weights_and_a_fixed_scale():
     assert not np.allclose(jac2, jac)
     np.testing.assert_allclose(jac2, jac3, rtol=0, atol=1e-5 * np.max(np.abs(jac3)))
     np.testing.assert_allclose(v2, v3, rtol=0, atol=1e-5 * np.max(np.abs(v3)))
+
+
+def test_torch_path_follows_a_replaced_layer_and_a_swapped_storage():
+    # the cached views (W^T, the first layer's column cut) belong to the tensors given:
+    # an entry of ``layers`` replaced, or a tensor's storage swapped (``set_``), must show
+    # at the next call as it does in a policy built afresh from the same layers
+    layers = [(torch.tensor(w, dtype=torch.float32), torch.tensor(b, dtype=torch.float32))
+              for w, b in _layers([6, 16, 16, 2], seed=9)]
+    scale = np.array([5.0, 1.0, 0.1, 0.05, 1.0, 1.0])
+    pol = MLPPolicy(list(layers), "tanh", scale, n_mech=4)
+    obs = np.random.default_rng(2).normal(size=(9, 6)) * scale
+    pol.linearize(obs)  # builds the cache
+    for change in ("replace first", "replace head", "swap storage"):
+        if change == "replace first":
+            pol.layers[0] = (2.0 * pol.layers[0][0], pol.layers[0][1])
+        elif change == "replace head":
+            pol.layers[-1] = (pol.layers[-1][0], pol.layers[-1][1] + 0.5)
+        else:
+            w = pol.layers[1][0]
+            w.set_(-w.clone())
+        want = MLPPolicy(list(pol.layers), "tanh", scale, n_mech=4).linearize(obs)
+        got = pol.linearize(obs)
+        for a, b in zip(got, want, strict=True):
+            np.testing.assert_array_equal(a, b, err_msg=change)
