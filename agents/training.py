@@ -585,9 +585,8 @@ def _restore_multiplier(model: Any, checkpoint: Path) -> None:
     with zipfile.ZipFile(checkpoint) as z:
         trace = json.loads(z.read("data")).get("lagrangian_trace")
     if isinstance(trace, list) and trace and all(isinstance(r, dict) for r in trace):
-        model.lagrangian_trace = [{k: float(v) for k, v in r.items()} for r in trace]
-        model.cost_env.lam = float(trace[-1]["lambda"])
-        model.cost_env.nu = float(trace[-1].get("nu", 0.0))
+        # every multiplier of the last row (lambda, the extra constraints' lambda_i, nu)
+        model.restore_trace([{k: float(v) for k, v in r.items()} for r in trace])
 
 
 def train_algorithm(

@@ -385,15 +385,47 @@ class PPOLagrangian(PPO):
         wrapped = CostPenaltyVecEnv(venv, self.constraint, self.cost_window, self.cost_start,
                                     self.cvar_level, extras or None,
                                     getattr(self, "surge_margin", 0.0))
-        last = self.lagrangian_trace[-1] if self.lagrangian_trace else None
-        wrapped.lam = last["lambda"] if last else self.lagrangian_init
-        for k in extras:
-            wrapped.extra_lam[k] = last[f"lambda_{k}"] if last else self.extra_init[k]
+        self._apply_trace(wrapped)
         return wrapped
+
+    def _apply_trace(self, env: CostPenaltyVecEnv) -> None:
+        """The multipliers and VaR levels of the last dual step in ``lagrangian_trace`` on
+        ``env`` (the initial multipliers without one): a model wrapped again, loaded or
+        resumed goes on from where it was."""
+        last = self.lagrangian_trace[-1] if self.lagrangian_trace else None
+        env.lam = float(last["lambda"]) if last else self.lagrangian_init
+        if last:
+            env.nu = float(last.get("nu", 0.0))
+            env.x_nu = float(last.get("nu_surge_cvar", 0.0))
+        for k in env.extra:
+            env.extra_lam[k] = (float(last.get(f"lambda_{k}", self.extra_init[k])) if last
+                                else self.extra_init[k])
+
+    def restore_trace(self, trace: list[dict[str, float]]) -> None:
+        """Go on from a saved ``lagrangian_trace`` (a checkpoint's, on ``--resume``): every
+        multiplier (lambda and each extra constraint's lambda_i) and VaR level of its last
+        row on the cost env."""
+        self.lagrangian_trace = [dict(r) for r in trace]
+        self._apply_trace(self.cost_env)
 
     def set_env(self, env: Any, force_reset: bool = True) -> None:
         super().set_env(env, force_reset)
         self.env = self._cost_wrapped(self.env)
+        if getattr(self, "force_measure", "sampled") == "mean":
+            self._check_mean_force(self.env)
+
+    @classmethod
+    def load(cls, path: Any, env: Any = None, **kwargs: Any) -> Any:  # type: ignore[override]
+        """SB3's ``load``, then the env wrapped again with the loaded settings: SB3 builds the
+        model with the constructor's defaults (its env wrapped with cost_start 0, no extra
+        constraints, ...) and only then restores the saved attributes."""
+        model = super().load(path, env=env, **kwargs)
+        if (env is not None and not isinstance(env, CostPenaltyVecEnv)
+                and isinstance(model.env, CostPenaltyVecEnv)):
+            model.env = model._cost_wrapped(model.env.venv)
+            if getattr(model, "force_measure", "sampled") == "mean":
+                model._check_mean_force(model.env)
+        return model
 
     @property
     def cost_env(self) -> CostPenaltyVecEnv:

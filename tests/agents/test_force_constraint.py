@@ -298,3 +298,65 @@ def test_mean_force_measure_is_named_when_bad_and_refused_on_a_residual_env():
     with pytest.raises(ValueError, match="ResidualVecEnv"):
         PPOLagrangian("MlpPolicy", Residual(ScriptedForces(costs, thrust, x)), n_steps=4,
                       batch_size=4, device="cpu", force_budget=300.0, force_measure="mean")
+
+
+def _saved_mean_force_model(tmp_path):
+    """A ``force_measure="mean"`` model after one dual step, its last trace row given
+    recognisable multipliers, saved; and the settings a reloaded model must keep."""
+    model = _mean_force_model(-30.0)
+    model.dual_step()
+    model.lagrangian_trace[-1].update({"lambda": 0.25, "lambda_force": 0.7, "nu": 0.04})
+    path = tmp_path / "ppol.zip"
+    model.save(path)
+    return model, path
+
+
+def test_resume_restores_every_multiplier_of_the_checkpoint(tmp_path):
+    """``--resume`` builds the model afresh and restores the trace from the checkpoint: the
+    force constraint's lambda must go on from the last row too (it restarted from
+    force_lambda_init, 0, while lambda and nu were restored)."""
+    from agents.training import _restore_multiplier
+
+    old, path = _saved_mean_force_model(tmp_path)
+    new = PPOLagrangian("MlpPolicy", old.env.venv, budget=1.0, lagrangian_init=0.0,
+                        cost_start=4, force_budget=250.0, force_measure="mean", n_steps=12,
+                        batch_size=12, seed=3, device="cpu", policy_kwargs={"net_arch": [8]})
+    assert new.cost_env.extra_lam["force"] == 0.0
+    _restore_multiplier(new, path)
+    env = new.cost_env
+    assert (env.lam, env.extra_lam["force"], env.nu) == (0.25, 0.7, 0.04)
+    assert repr(new.lagrangian_trace) == repr(old.lagrangian_trace)  # NaN cost: no episode
+
+
+def test_load_with_an_env_keeps_the_saved_constraints(tmp_path):
+    """SB3's load builds the model with the constructor's defaults and then restores the
+    saved attributes: the cost env must be wrapped again with the saved ones (it had
+    cost_start 0 and no force constraint, so force_measure had nothing to measure)."""
+    old, path = _saved_mean_force_model(tmp_path)
+    new = PPOLagrangian.load(path, env=old.env.venv, device="cpu")
+    env = new.cost_env
+    assert new.force_measure == "mean"
+    assert env.extra == {"force": 250.0} and env.cost_start == 4
+    assert (env.lam, env.extra_lam["force"], env.nu) == (0.25, 0.7, 0.04)
+    assert PPOLagrangian.load(path, device="cpu").force_measure == "mean"
+
+
+def test_mean_force_measure_refuses_a_residual_env_given_later(tmp_path):
+    """The residual check runs where an env comes in: the constructor, set_env and load."""
+    from agents.learners.residual import ResidualVecEnv
+
+    class Residual(ResidualVecEnv):  # only its class matters to the check
+        def __init__(self, venv):
+            VecEnvWrapper.__init__(self, venv)
+
+        def reset(self):
+            return self.venv.reset()
+
+        def step_wait(self):
+            return self.venv.step_wait()
+
+    old, path = _saved_mean_force_model(tmp_path)
+    with pytest.raises(ValueError, match="ResidualVecEnv"):
+        old.set_env(Residual(old.env.venv))
+    with pytest.raises(ValueError, match="ResidualVecEnv"):
+        PPOLagrangian.load(path, env=Residual(old.env.venv), device="cpu")
