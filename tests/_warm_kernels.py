@@ -12,8 +12,8 @@ files atomically).  Nothing here changes a result: the cache holds the code the 
 process would have compiled itself.
 
 After the simulator's variants it compiles the other kernels the suite reaches through a
-public class (``_OTHER``: the closed-loop LSL's ``closed_loop_run``, one signature for
-every sea and policy, first needed by ``tests/agents``).
+public class (``_OTHER``: the closed-loop LSL's ``closed_loop_run`` and its parallel build,
+one signature each for every sea and policy, first needed by ``tests/agents``).
 
 Run directly (``python tests/_warm_kernels.py``) it prints each variant with its time.
 """
@@ -62,8 +62,9 @@ def _warm(model: int, scheme: str, noise: str, parallel: bool, raw_phases: bool)
 
 
 def _warm_closed_loop() -> None:
-    """``analysis.risk.closed_loop_kernels.closed_loop_run`` through ClosedLoopLSL (its one
-    signature serves the linear feedback's whole horizon and the per-step policies)."""
+    """``analysis.risk.closed_loop_kernels.closed_loop_run`` and its parallel build through
+    ClosedLoopLSL (one signature each serves the linear feedback's whole horizon and the
+    per-step policies)."""
     import gymnasium
 
     import offshore_gym  # noqa: F401 (registers the ids)
@@ -72,7 +73,9 @@ def _warm_closed_loop() -> None:
     env = gymnasium.make("OffshoreCrane-v0").unwrapped
     task = env.task
     obs = policy_observations(task, task.z_eq[None, :], np.zeros(1))
-    ClosedLoopLSL(env, LinearFeedback(np.zeros((task.n_act, task.n_mech))), 1.0)(obs)
+    for parallel in (False, True):  # the serial and the prange build
+        ClosedLoopLSL(env, LinearFeedback(np.zeros((task.n_act, task.n_mech))), 1.0,
+                      parallel=parallel)(obs)
     env.close()
 
 

@@ -70,14 +70,24 @@ from offshore_gym.models import jacobian, pack_params, rhs
 from offshore_gym.rng import key_from_seed, normal, path_streams
 from offshore_gym.validators import check_choice, check_int, check_real
 
-from .closed_loop_kernels import closed_loop_run
+from .closed_loop_kernels import closed_loop_run, closed_loop_run_parallel
 from .observations import check_observations, event_task, observations_to_states
 from .sea_filter import SEA_ORDERS, sea_filter
 
-__all__ = ["ClosedLoopLSL", "LinearFeedback", "PolicyOutputError", "TorchPolicy",
-           "clip_moments", "closed_loop_monte_carlo", "horizon_steps", "policy_observations"]
+__all__ = ["PARALLEL_WORK", "ClosedLoopLSL", "LinearFeedback", "PolicyOutputError",
+           "TorchPolicy", "clip_moments", "closed_loop_monte_carlo", "horizon_steps",
+           "policy_observations"]
 
 _INV_SQRT_2PI = 1.0 / math.sqrt(2.0 * math.pi)
+#: Observation-intervals per kernel call from which ``ClosedLoopLSL(parallel=None)`` runs the
+#: parallel build.  One interval of one observation is ~12 us of work (0.7 ms per state over
+#: the 60 intervals of 30 s, AMD EPYC, one thread).  Measured on 2 cores, batches of 256
+#: (benchmarks/bench_closed_loop_cost.py): the LQR+ff's one call of 60 intervals took 0.39
+#: against 0.73 ms per state on the idle machine and 0.59 against 0.75 ms beside a CPU-bound
+#: process; a PPO's 60 calls of one interval (256 observation-intervals, ~3 ms each) took
+#: 0.61 against 0.93 ms idle but 1.75 against 0.98 ms beside the process (each call waits for
+#: the descheduled worker).  So calls under ~12 ms of work stay serial.
+PARALLEL_WORK = 1024
 #: Domain separator of the clones' starting filter states (``"filtered"`` sea) from the
 #: group's noise key, beside :data:`offshore_gym.rng.DOMAIN_NOISE` / ``DOMAIN_PHASES``.
 _DOMAIN_SEA_START = np.uint64(0x3C6EF372FE94F82B)
@@ -364,6 +374,14 @@ class ClosedLoopLSL:
         closed_loop_run`: a :class:`LinearFeedback`'s whole horizon in one call, another
         policy's one control interval per call, linearized in Python, batched); False: the
         NumPy reference (the same equations, batched arrays, per interval).
+    parallel : bool, optional
+        With the kernel: spread the observations over numba's threads
+        (:func:`~.closed_loop_kernels.closed_loop_run_parallel`, the same bits whatever the
+        thread count).  Default None: parallel when numba has more than one thread and a
+        call holds at least :data:`PARALLEL_WORK` observation-intervals (each ~10 us of
+        work on this machine's cores, so the pool's fork-join is a small share); True /
+        False force either build.  Threads follow ``numba.set_num_threads`` /
+        ``NUMBA_NUM_THREADS``.
     crossing : {"rice", "peak"}
         How the instantaneous masses become the probability of any exceedance.
     sea_order : {2, 4}
@@ -388,7 +406,8 @@ class ClosedLoopLSL:
     """
 
     def __init__(self, env: Any, policy: Any, horizon: float, *, substeps: int = 1,
-                 crossing: str = "rice", kernel: bool = True, sea_order: int = 4) -> None:
+                 crossing: str = "rice", kernel: bool = True, sea_order: int = 4,
+                 parallel: bool | None = None) -> None:
         task = event_task(env)
         if not hasattr(policy, "linearize"):
             raise TypeError("policy must have linearize(obs) -> (v, J) (LinearFeedback, "
@@ -412,6 +431,9 @@ class ClosedLoopLSL:
         self.substeps = check_int("substeps", substeps, 1)
         self.crossing = check_choice("crossing", crossing, ("rice", "peak"))
         self.kernel = bool(kernel)
+        if parallel is not None and not isinstance(parallel, (bool, np.bool_)):
+            raise TypeError(f"parallel must be None, True or False, got {parallel!r}")
+        self.parallel = None if parallel is None else bool(parallel)
         self._p = pack_params(task.params)
         self._wave = np.array([f.wave_amplitude * f.k_r, f.wave_amplitude * f.k_i, f.omega,
                                f.total_mean_force(task.params)])
@@ -524,7 +546,8 @@ class ClosedLoopLSL:
         for k0, k1, v, jac in ranges:
             if v is None:
                 v, jac = self._linearized(mu[:, :n], t)
-            bad = closed_loop_run(mu, cov, t, k0, k1, v, jac, gains, task.obs_index,
+            run = self._kernel_for(big * (k1 - k0))
+            bad = run(mu, cov, t, k0, k1, v, jac, gains, task.obs_index,
                                   self._obs_high, task.omega, self._z_eq, self._bf,
                                   self._limits, task.control_interval,
                                   task.control_interval / self.substeps, self.substeps,
@@ -535,6 +558,16 @@ class ClosedLoopLSL:
                 raise FloatingPointError(f"ClosedLoopLSL: the Gaussian of observation {bad} "
                                          "became non-finite")
         return self._result(peak, lam, means, stds, sea_std)
+
+    def _kernel_for(self, work: int) -> Callable[..., int]:
+        """The serial or the parallel build for a call of ``work`` observation-intervals."""
+        if self.parallel is None:
+            import numba
+
+            par = numba.get_num_threads() > 1 and work >= PARALLEL_WORK
+        else:
+            par = self.parallel
+        return closed_loop_run_parallel if par else closed_loop_run
 
     def _start_outside(self, z: np.ndarray) -> np.ndarray:
         task = self.task

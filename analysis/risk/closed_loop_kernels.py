@@ -36,7 +36,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from analysis.lsl import _kernels as lsl_kernels
 from analysis.lsl._kernels import chol_psd
@@ -44,7 +44,7 @@ from offshore_gym import models
 from offshore_gym.models import _jac_batch, _rhs_batch
 from offshore_gym.parallel import keyed_njit
 
-__all__ = ["advance_interval", "closed_loop_run"]
+__all__ = ["advance_interval", "closed_loop_run", "closed_loop_run_parallel"]
 
 # What the kernels inline (the models' equations, the LSL Cholesky factor): their sources key
 # numba's cache (offshore_gym.parallel.keyed_njit), so an edit of either recompiles.
@@ -346,6 +346,95 @@ def _hold(mu, cov, v, ju, obs_index, bf, y_mu, y_cov, jac, pj, gc, caa, mom):
 
 
 @keyed_njit(_SOURCES, cache=True)
+def _row_scratch(key):
+    def _row_scratch(d, r, q, n, nm, n_act):
+        """Scratch arrays of :func:`_run_row` (those of :func:`_advance_row` first)."""
+        _cache_tag = key  # noqa: F841  (a closure cell: part of numba's cache key)
+        return (_workspace(d, r, q, n), np.empty(d), np.empty((d, d)), np.empty((n_act, nm)),
+                np.empty((nm, n_act)), np.empty((n_act, nm)), np.empty((n_act, n_act)),
+                np.empty((3, n_act)), np.empty(n_act), np.empty((n_act, n)))
+    return _row_scratch
+
+
+@keyed_njit(_SOURCES, cache=True)
+def _run_row(key):
+    def _run_row(row, scratch, mu, cov, t, k0, k1, v, ju, gains, obs_index, obs_high, omega,
+                 z_eq, bf, limits, t_c, h, n_sub, p, wave, eps, sea, nodes, wts, scale, peak,
+                 lam, rate_prev, means, stds, sea_std):
+        """Control intervals k0 .. k1 - 1 of observation ``row`` (:func:`closed_loop_run`);
+        False if its Gaussian became non-finite (``t[row]`` then holds the time reached)."""
+        _cache_tag = key  # noqa: F841  (a closure cell: part of numba's cache key)
+        ws, y_mu, y_cov, jac, pj, gc, caa, mom, vr, jr = scratch
+        n = z_eq.shape[0]
+        m = sea.shape[0]
+        n_act = bf.shape[1]
+        nm = mu.shape[1]
+        x_crit, alpha_crit, col_a = limits[0], limits[1], int(limits[2])
+        linear = gains.shape[0] > 0
+        x, c = mu[row], cov[row]
+        if k0 == 0:  # the start: a known z, the sea's stationary law
+            e_x = abs(x[0] - z_eq[0]) > x_crit
+            if col_a >= 0:
+                e_x = e_x or abs(x[col_a] - z_eq[col_a]) > alpha_crit
+            peak[row] = 1.0 if e_x else 0.0
+            lam[row] = 0.0
+            rate_prev[row] = _masses(x, c, z_eq, x_crit, alpha_crit, col_a)[1]
+            for i in range(n):
+                means[0, row, i] = x[i]
+                stds[0, row, i] = 0.0
+            s = 0.0
+            for a in range(m):
+                for b in range(m):
+                    s += sea[a, m + 1] * c[n + a, n + b] * sea[b, m + 1]
+            sea_std[0, row] = math.sqrt(max(s, 0.0))
+        tt = t[row]
+        for k in range(k0, k1):
+            if linear:  # v = -K obs - K_w (cos, sin) at the mean, J = -K
+                cph, sph = math.cos(omega * tt), math.sin(omega * tt)
+                for a in range(n_act):
+                    s = 0.0
+                    for j in range(n):
+                        o = x[obs_index[j]] - z_eq[obs_index[j]]
+                        o = min(obs_high[j], max(-obs_high[j], o))
+                        s += o * gains[a, j]
+                        jr[a, j] = -gains[a, j]
+                    vr[a] = -s - (cph * gains[a, n] + sph * gains[a, n + 1])
+                _hold(x, c, vr, jr, obs_index, bf, y_mu, y_cov, jac, pj, gc, caa, mom)
+            else:
+                _hold(x, c, v[row], ju[row], obs_index, bf, y_mu, y_cov, jac, pj, gc, caa,
+                      mom)
+            _advance_row(y_mu, y_cov, tt, h, n_sub, p, wave, eps, sea, nodes, wts, scale,
+                         ws)
+            tt += t_c
+            pk, rate = _masses(y_mu, y_cov, z_eq, x_crit, alpha_crit, col_a)
+            lam[row] += 0.5 * t_c * (rate + rate_prev[row])
+            rate_prev[row] = rate
+            ok = True
+            for i in range(nm):  # drop the held forces
+                yi = i if i < n else i + 2
+                x[i] = y_mu[yi]
+                ok = ok and math.isfinite(x[i])
+                for j in range(nm):
+                    c[i, j] = y_cov[yi, j if j < n else j + 2]
+                    ok = ok and math.isfinite(c[i, j])
+            if not ok:
+                t[row] = tt
+                return False
+            peak[row] = max(peak[row], pk)
+            for i in range(n):
+                means[k + 1, row, i] = x[i]
+                stds[k + 1, row, i] = math.sqrt(max(c[i, i], 0.0))
+            s = 0.0
+            for a in range(m):
+                for b in range(m):
+                    s += sea[a, m + 1] * c[n + a, n + b] * sea[b, m + 1]
+            sea_std[k + 1, row] = math.sqrt(max(s, 0.0))
+        t[row] = tt
+        return True
+    return _run_row
+
+
+@keyed_njit(_SOURCES, cache=True)
 def closed_loop_run(key):
     def closed_loop_run(mu, cov, t, k0, k1, v, ju, gains, obs_index, obs_high, omega, z_eq,
                         bf, limits, t_c, h, n_sub, p, wave, eps, sea, nodes, wts, scale,
@@ -369,81 +458,41 @@ def closed_loop_run(key):
         _cache_tag = key  # noqa: F841  (a closure cell: part of numba's cache key)
         big, nm = mu.shape
         n = z_eq.shape[0]
-        m = sea.shape[0]
-        d = nm + 2
-        n_act = bf.shape[1]
         q, r = nodes.shape
-        x_crit, alpha_crit, col_a = limits[0], limits[1], int(limits[2])
-        ws = _workspace(d, r, q, n)
-        y_mu = np.empty(d)
-        y_cov = np.empty((d, d))
-        jac = np.empty((n_act, nm))
-        pj = np.empty((nm, n_act))
-        gc = np.empty((n_act, nm))
-        caa = np.empty((n_act, n_act))
-        mom = np.empty((3, n_act))
-        vr = np.empty(n_act)
-        jr = np.empty((n_act, n))
-        linear = gains.shape[0] > 0
+        scratch = _row_scratch(nm + 2, r, q, n, nm, bf.shape[1])
         for row in range(big):
-            x, c = mu[row], cov[row]
-            if k0 == 0:  # the start: a known z, the sea's stationary law
-                e_x = abs(x[0] - z_eq[0]) > x_crit
-                if col_a >= 0:
-                    e_x = e_x or abs(x[col_a] - z_eq[col_a]) > alpha_crit
-                peak[row] = 1.0 if e_x else 0.0
-                lam[row] = 0.0
-                rate_prev[row] = _masses(x, c, z_eq, x_crit, alpha_crit, col_a)[1]
-                for i in range(n):
-                    means[0, row, i] = x[i]
-                    stds[0, row, i] = 0.0
-                s = 0.0
-                for a in range(m):
-                    for b in range(m):
-                        s += sea[a, m + 1] * c[n + a, n + b] * sea[b, m + 1]
-                sea_std[0, row] = math.sqrt(max(s, 0.0))
-            tt = t[row]
-            for k in range(k0, k1):
-                if linear:  # v = -K obs - K_w (cos, sin) at the mean, J = -K
-                    cph, sph = math.cos(omega * tt), math.sin(omega * tt)
-                    for a in range(n_act):
-                        s = 0.0
-                        for j in range(n):
-                            o = x[obs_index[j]] - z_eq[obs_index[j]]
-                            o = min(obs_high[j], max(-obs_high[j], o))
-                            s += o * gains[a, j]
-                            jr[a, j] = -gains[a, j]
-                        vr[a] = -s - (cph * gains[a, n] + sph * gains[a, n + 1])
-                    _hold(x, c, vr, jr, obs_index, bf, y_mu, y_cov, jac, pj, gc, caa, mom)
-                else:
-                    _hold(x, c, v[row], ju[row], obs_index, bf, y_mu, y_cov, jac, pj, gc, caa,
-                          mom)
-                _advance_row(y_mu, y_cov, tt, h, n_sub, p, wave, eps, sea, nodes, wts, scale,
-                             ws)
-                tt += t_c
-                pk, rate = _masses(y_mu, y_cov, z_eq, x_crit, alpha_crit, col_a)
-                lam[row] += 0.5 * t_c * (rate + rate_prev[row])
-                rate_prev[row] = rate
-                ok = True
-                for i in range(nm):  # drop the held forces
-                    yi = i if i < n else i + 2
-                    x[i] = y_mu[yi]
-                    ok = ok and math.isfinite(x[i])
-                    for j in range(nm):
-                        c[i, j] = y_cov[yi, j if j < n else j + 2]
-                        ok = ok and math.isfinite(c[i, j])
-                if not ok:
-                    t[row] = tt
-                    return row
-                peak[row] = max(peak[row], pk)
-                for i in range(n):
-                    means[k + 1, row, i] = x[i]
-                    stds[k + 1, row, i] = math.sqrt(max(c[i, i], 0.0))
-                s = 0.0
-                for a in range(m):
-                    for b in range(m):
-                        s += sea[a, m + 1] * c[n + a, n + b] * sea[b, m + 1]
-                sea_std[k + 1, row] = math.sqrt(max(s, 0.0))
-            t[row] = tt
+            if not _run_row(row, scratch, mu, cov, t, k0, k1, v, ju, gains, obs_index,
+                            obs_high, omega, z_eq, bf, limits, t_c, h, n_sub, p, wave, eps,
+                            sea, nodes, wts, scale, peak, lam, rate_prev, means, stds,
+                            sea_std):
+                return row
         return -1
     return closed_loop_run
+
+
+@keyed_njit(_SOURCES, cache=True, parallel=True)
+def closed_loop_run_parallel(key):
+    def closed_loop_run_parallel(mu, cov, t, k0, k1, v, ju, gains, obs_index, obs_high, omega, z_eq,
+                        bf, limits, t_c, h, n_sub, p, wave, eps, sea, nodes, wts, scale,
+                        peak, lam, rate_prev, means, stds, sea_std):
+        """:func:`closed_loop_run` with the observations spread over numba's threads
+        (``prange``, scratch arrays per observation).  Every observation's Gaussian is
+        advanced on its own, so the results are bit for bit those of the serial kernel
+        whatever the number of threads; the return is the first non-finite observation,
+        or -1 (here every observation is advanced, the serial kernel stops at it)."""
+        _cache_tag = key  # noqa: F841  (a closure cell: part of numba's cache key)
+        big, nm = mu.shape
+        n = z_eq.shape[0]
+        q, r = nodes.shape
+        ok = np.ones(big, dtype=np.bool_)
+        for row in prange(big):
+            scratch = _row_scratch(nm + 2, r, q, n, nm, bf.shape[1])
+            ok[row] = _run_row(row, scratch, mu, cov, t, k0, k1, v, ju, gains, obs_index,
+                               obs_high, omega, z_eq, bf, limits, t_c, h, n_sub, p, wave, eps,
+                               sea, nodes, wts, scale, peak, lam, rate_prev, means, stds,
+                               sea_std)
+        for row in range(big):
+            if not ok[row]:
+                return row
+        return -1
+    return closed_loop_run_parallel

@@ -182,3 +182,45 @@ def test_a_feedback_whose_pre_clip_is_overridden_is_linearized_per_step():
     assert not np.allclose(got["mean"], ClosedLoopLSL(env, LinearFeedback(K, K_W), 6.0)
                            .profile(obs)["mean"])
     env.close()
+
+
+@pytest.mark.parametrize("sea", ["white", "jonswap"])
+def test_parallel_build_is_bit_for_bit_the_serial_one(sea):
+    # every observation's Gaussian is advanced on its own, so the prange build must give the
+    # serial kernel's bits exactly, on one thread and on all of numba's threads, in both the
+    # one-call (linear feedback) and the per-step (MLP) mode
+    import numba
+
+    env = _env(sea)
+    obs = _obs(env.task, 9, seed=9)
+    threads = numba.get_num_threads()
+    try:
+        for pol in (LinearFeedback(K, K_W), _mlp(5, gain=3.0)):
+            serial = ClosedLoopLSL(env, pol, 6.0, parallel=False).profile(obs)
+            for n in sorted({1, threads}):
+                numba.set_num_threads(n)
+                par = ClosedLoopLSL(env, pol, 6.0, parallel=True).profile(obs)
+                for key in KEYS:
+                    assert np.array_equal(par[key], serial[key]), (key, n)
+    finally:
+        numba.set_num_threads(threads)
+    env.close()
+
+
+def test_the_automatic_choice_of_build_and_a_bad_parallel_value():
+    from analysis.risk.closed_loop import PARALLEL_WORK
+    from analysis.risk.closed_loop_kernels import closed_loop_run, closed_loop_run_parallel
+
+    env = _env("white")
+    est = ClosedLoopLSL(env, LinearFeedback(K, K_W), 6.0)
+    import numba
+
+    many = numba.get_num_threads() > 1
+    assert est._kernel_for(PARALLEL_WORK) is (closed_loop_run_parallel if many
+                                              else closed_loop_run)
+    assert est._kernel_for(PARALLEL_WORK - 1) is closed_loop_run
+    assert ClosedLoopLSL(env, LinearFeedback(K, K_W), 6.0, parallel=True)._kernel_for(1) is \
+        closed_loop_run_parallel
+    with pytest.raises(TypeError, match="parallel.*'yes'"):
+        ClosedLoopLSL(env, LinearFeedback(K, K_W), 6.0, parallel="yes")
+    env.close()
