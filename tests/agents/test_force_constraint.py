@@ -11,6 +11,7 @@ from stable_baselines3.common.logger import configure
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
 from agents.learners import CostPenaltyVecEnv, PPOLagrangian
+from agents.learners.residual import ResidualVecEnv
 
 try:  # tests/agents as a package or as a rootdir-relative folder
     from ._scripted import ScriptedVecEnv
@@ -38,6 +39,20 @@ class ScriptedForces(ScriptedVecEnv):
         infos = [{"cost": float(self.costs[t, j]), "forces": np.array([self.thrust[t, j], 0.0]),
                   "state": np.array([self.x[t, j], 0.0, 0.0, 0.0])} for j in range(2)]
         return np.zeros((2, 1), np.float32), -np.ones(2, np.float32), np.zeros(2, bool), infos
+
+
+class PassThroughResidual(ResidualVecEnv):
+    """An env of ResidualVecEnv's class that passes everything through (the residual check
+    looks at the class only)."""
+
+    def __init__(self, venv):
+        VecEnvWrapper.__init__(self, venv)
+
+    def reset(self):
+        return self.venv.reset()
+
+    def step_wait(self):
+        return self.venv.step_wait()
 
 
 def _scripted(n=6, seed=0):
@@ -283,20 +298,8 @@ def test_mean_force_measure_is_named_when_bad_and_refused_on_a_residual_env():
     with pytest.raises(ValueError, match="force_measure.*'det'"):
         PPOLagrangian("MlpPolicy", ScriptedForces(costs, thrust, x), n_steps=4, batch_size=4,
                       device="cpu", force_budget=300.0, force_measure="det")
-    from agents.learners.residual import ResidualVecEnv
-
-    class Residual(ResidualVecEnv):  # only its class matters to the check
-        def __init__(self, venv):
-            VecEnvWrapper.__init__(self, venv)
-
-        def reset(self):
-            return self.venv.reset()
-
-        def step_wait(self):
-            return self.venv.step_wait()
-
     with pytest.raises(ValueError, match="ResidualVecEnv"):
-        PPOLagrangian("MlpPolicy", Residual(ScriptedForces(costs, thrust, x)), n_steps=4,
+        PPOLagrangian("MlpPolicy", PassThroughResidual(ScriptedForces(costs, thrust, x)), n_steps=4,
                       batch_size=4, device="cpu", force_budget=300.0, force_measure="mean")
 
 
@@ -343,20 +346,8 @@ def test_load_with_an_env_keeps_the_saved_constraints(tmp_path):
 
 def test_mean_force_measure_refuses_a_residual_env_given_later(tmp_path):
     """The residual check runs where an env comes in: the constructor, set_env and load."""
-    from agents.learners.residual import ResidualVecEnv
-
-    class Residual(ResidualVecEnv):  # only its class matters to the check
-        def __init__(self, venv):
-            VecEnvWrapper.__init__(self, venv)
-
-        def reset(self):
-            return self.venv.reset()
-
-        def step_wait(self):
-            return self.venv.step_wait()
-
     old, path = _saved_mean_force_model(tmp_path)
     with pytest.raises(ValueError, match="ResidualVecEnv"):
-        old.set_env(Residual(old.env.venv))
+        old.set_env(PassThroughResidual(old.env.venv))
     with pytest.raises(ValueError, match="ResidualVecEnv"):
-        PPOLagrangian.load(path, env=Residual(old.env.venv), device="cpu")
+        PPOLagrangian.load(path, env=PassThroughResidual(old.env.venv), device="cpu")
