@@ -38,8 +38,7 @@ HYPERPARAMS_DIR = Path(__file__).resolve().parents[1] / "hyperparams"
 _LAGRANGIAN_KEYS = ("budget", "constraint", "lagrangian_lr", "lagrangian_init", "cost_window",
                     "cost_start", "cvar_level", "force_budget", "force_lr",
                     "force_lambda_init", "force_measure", "surge_budget", "surge_lr",
-                    "surge_lambda_init",
-                    "surge_margin", "surge_cvar_budget", "surge_cvar_lr",
+                    "surge_lambda_init", "surge_margin", "surge_cvar_budget", "surge_cvar_lr",
                     "surge_cvar_lambda_init")
 #: Learner name -> (dotted class, hyperparameter file, the learner's own keys).
 ALGOS: dict[str, tuple[str, str, tuple[str, ...]]] = {
@@ -49,13 +48,12 @@ ALGOS: dict[str, tuple[str, str, tuple[str, ...]]] = {
                                 "residual_ppo_lagrangian.yml",
                                 _LAGRANGIAN_KEYS),
 }
-#: Learners acting through :class:`~agents.learners.residual.ResidualVecEnv` on the tuned
-#: LQR+ff, and their own keys (``residual_scale``: s of the correction; ``residual_base``:
-#: ``"lqr_ff"`` or ``"lqr"``).
 #: Stable-baselines3 algorithms that ``offshore-gym train --algo`` runs as they are; their
 #: ``model.zip`` loads with the class's own ``load`` (:func:`load_policy`).
 PLAIN_ALGOS = ("ppo", "sac", "td3")
-
+#: Learners acting through :class:`~agents.learners.residual.ResidualVecEnv` on the tuned
+#: LQR+ff, and their own keys (``residual_scale``: s of the correction; ``residual_base``:
+#: ``"lqr_ff"`` or ``"lqr"``).
 RESIDUAL_ALGOS: dict[str, tuple[str, ...]] = {
     "residual_ppo_lagrangian": ("residual_scale", "residual_base"),
 }

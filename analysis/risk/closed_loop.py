@@ -84,9 +84,10 @@ _INV_SQRT_2PI = 1.0 / math.sqrt(2.0 * math.pi)
 #: the 60 intervals of 30 s, AMD EPYC, one thread).  Measured on 2 cores, batches of 256
 #: (benchmarks/bench_closed_loop_cost.py): the LQR+ff's one call of 60 intervals took 0.39
 #: against 0.73 ms per state on the idle machine and 0.59 against 0.75 ms beside a CPU-bound
-#: process; a PPO's 60 calls of one interval (256 observation-intervals, ~3 ms each) took
-#: 0.61 against 0.93 ms idle but 1.75 against 0.98 ms beside the process (each call waits for
-#: the descheduled worker).  So calls under ~12 ms of work stay serial.
+#: process; a PPO's 60 calls of one interval (256 observation-intervals, ~3 ms each, torch
+#: held at one thread) took 0.90 against 1.01 ms idle but 1.10 against 1.00 ms beside the
+#: process on Irregular (LimitedTagline 0.78 / 0.90 and 1.03 / 0.88: each short call waits
+#: for the descheduled worker).  So calls under ~12 ms of work stay serial.
 PARALLEL_WORK = 1024
 #: Domain separator of the clones' starting filter states (``"filtered"`` sea) from the
 #: group's noise key, beside :data:`offshore_gym.rng.DOMAIN_NOISE` / ``DOMAIN_PHASES``.
@@ -547,13 +548,11 @@ class ClosedLoopLSL:
             if v is None:
                 v, jac = self._linearized(mu[:, :n], t)
             run = self._kernel_for(big * (k1 - k0))
-            bad = run(mu, cov, t, k0, k1, v, jac, gains, task.obs_index,
-                                  self._obs_high, task.omega, self._z_eq, self._bf,
-                                  self._limits, task.control_interval,
-                                  task.control_interval / self.substeps, self.substeps,
-                                  self._p, self._wave, self.eps, self._sea, self._rule[0],
-                                  self._rule[1], self._scale, peak, lam, rate_prev, means,
-                                  stds, sea_std)
+            bad = run(mu, cov, t, k0, k1, v, jac, gains, task.obs_index, self._obs_high,
+                      task.omega, self._z_eq, self._bf, self._limits, task.control_interval,
+                      task.control_interval / self.substeps, self.substeps, self._p,
+                      self._wave, self.eps, self._sea, self._rule[0], self._rule[1],
+                      self._scale, peak, lam, rate_prev, means, stds, sea_std)
             if bad >= 0:
                 raise FloatingPointError(f"ClosedLoopLSL: the Gaussian of observation {bad} "
                                          "became non-finite")

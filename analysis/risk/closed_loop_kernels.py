@@ -44,7 +44,7 @@ from offshore_gym import models
 from offshore_gym.models import _jac_batch, _rhs_batch
 from offshore_gym.parallel import keyed_njit
 
-__all__ = ["advance_interval", "closed_loop_run", "closed_loop_run_parallel"]
+__all__ = ["closed_loop_run", "closed_loop_run_parallel"]
 
 # What the kernels inline (the models' equations, the LSL Cholesky factor): their sources key
 # numba's cache (offshore_gym.parallel.keyed_njit), so an edit of either recompiles.
@@ -153,7 +153,6 @@ def _stage(key):
     return _stage
 
 
-
 @keyed_njit(_SOURCES, cache=True)
 def _workspace(key):
     def _workspace(d, r, q, n):
@@ -195,27 +194,6 @@ def _advance_row(key):
                                               + 2.0 * kp[2, i, j] + kp[3, i, j])
             tt += h
     return _advance_row
-
-
-@keyed_njit(_SOURCES, cache=True)
-def advance_interval(key):
-    def advance_interval(y_mu, y_cov, t, h, n_sub, p, wave, eps, sea, nodes, wts, scale):
-        """RK4 over ``n_sub`` steps of ``h`` seconds of every augmented Gaussian (in place):
-        ``y_mu`` (N, d), ``y_cov`` (N, d, d), start times ``t`` (N,); ``sea`` (m, m + 2)
-        the filter [F | G | C].  Returns the first row that became non-finite, or -1."""
-        _cache_tag = key  # noqa: F841  (a closure cell: part of numba's cache key)
-        big, d = y_mu.shape
-        m = sea.shape[0]
-        q, r = nodes.shape
-        ws = _workspace(d, r, q, d - 2 - m)
-        for row in range(big):
-            _advance_row(y_mu[row], y_cov[row], t[row], h, n_sub, p, wave, eps, sea, nodes,
-                         wts, scale, ws)
-            for i in range(d):
-                if not math.isfinite(y_mu[row, i]):
-                    return row
-        return -1
-    return advance_interval
 
 
 # --- the control step (hold) and the exceedance terms, for closed_loop_run ----------------------

@@ -146,7 +146,9 @@ KEYED = {  # module -> (the modules its kernels inline, its keyed kernels)
     _variational: ((models, integrators), ("_rates", "flow_variational")),
     rare_kernels: ((rng, models, integrators), ("draw_normals", "_tables", "advance_given")),
     lsl_kernels: ((models,), ("_rates", "propagate_single")),
-    closed_loop_kernels: ((models, lsl_kernels), ("_stage", "advance_interval")),
+    closed_loop_kernels: ((models, lsl_kernels), ("_stage", "_advance_row", "_run_row",
+                                                "closed_loop_run",
+                                                "closed_loop_run_parallel")),
 }
 
 
