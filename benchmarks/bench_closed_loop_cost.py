@@ -57,7 +57,7 @@ def cases(batch: int) -> dict[str, tuple[ClosedLoopLSL, ClosedLoopLSL, np.ndarra
         for name, pol in (("LQR+ff", lin), ("PPO s2", ppo)):
             fast = ClosedLoopLSL(env, pol, 30.0)
             ref = ClosedLoopLSL(env, pol, 30.0, kernel=False)
-            fast(obs[:2])  # compile / load the kernel
+            fast(obs)  # compile / load the build the timed calls use (serial or parallel)
             out[f"{task} {name}"] = (fast, ref, obs)
     return out
 
