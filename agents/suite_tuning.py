@@ -31,9 +31,10 @@ LQR_FILE = Path(__file__).parent / "hyperparams" / "lqr.yml"
 POLICY_DIR = Path(__file__).parent / "policies"
 #: First seeds of the tuning's training and validation episodes.
 TRAIN_SEED, VALIDATION_SEED = 0, 10_000
-#: R scales of the scan and the velocity-weight scales tried at the best one.
-R_GRID = (0.3, 1.0, 3.0, 10.0, 30.0)
-QV_GRID = (0.1, 10.0)
+#: The scan grid: every R scale with every velocity-weight scale (the full product; the
+#: earlier protocol tried Qv only at the best R and under-tuned the baselines, README).
+R_GRID = (0.3, 0.5, 1.0, 2.0, 3.0, 5.0, 7.0, 10.0, 15.0, 20.0, 30.0, 50.0)
+QV_GRID = (0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0, 300.0, 1000.0)
 
 
 def lqr_controller(env: Any, kind: str, r_scale: float = 1.0, qv_scale: float = 1.0,
@@ -87,42 +88,129 @@ def _score(task: Task, ctrl: LQRController, seed: int, n: int) -> tuple[float, f
 
 def tune_lqr(task: Task | str, kind: str, *, n_train: int = 128, n_validation: int = 256,
              r_grid: Sequence[float] = R_GRID, qv_grid: Sequence[float] = QV_GRID,
-             finalists: int = 2) -> dict[str, Any]:
-    """Scan R (and, for LQR+ff, the velocity weights of Q) for a task (module docstring).
+             finalists: int = 3, checkpoint: str | Path | None = None,
+             progress: bool = False) -> dict[str, Any]:
+    """Scan R and the velocity weights of Q for a task's LQR / LQR+ff (module docstring).
 
-    Each candidate is scored on training seeds ``TRAIN_SEED ..`` by the headline P (ties:
-    the CVaR0.95 of max |alpha|); the ``finalists`` best are scored on validation seeds
-    ``VALIDATION_SEED ..`` and the best there is selected.  Returns the selection and the
-    whole scan.
+    Every pair of ``r_grid`` x ``qv_grid`` is scored on training seeds ``TRAIN_SEED ..``
+    (``n_train`` episodes per plant) by the headline P on the worst plant (ties: its
+    CVaR0.95 of max |alpha|); the ``finalists`` best are scored on validation seeds
+    ``VALIDATION_SEED ..`` and the best there is selected.  ``"interior"`` in the result is
+    True only when the selection lies strictly inside both grids (False on an edge, or for a
+    one-value grid: extend the grid past it).
+
+    With ``checkpoint`` the scan is written there (JSON, atomically) after every
+    candidate, and candidates already in the file (same task, kind and episode counts)
+    are not scored again: an interrupted scan resumes where it stopped.
+
+    Returns
+    -------
+    dict
+        ``R_scale``, ``Qv_scale`` (the selection), ``interior``, ``finalists`` (the rows
+        validated, best first) and ``scan`` (one row per candidate: ``train_P``,
+        ``train_cvar``; ``val_P``, ``val_cvar`` where validated -- a scan resumed on a wider
+        grid keeps the validation of earlier finalists).
     """
+    from offshore_gym.cli.output import atomic_write_text
+
     task = get_task(task)
     check_choice("kind", kind, ("lqr", "lqr_ff"))
     n_train = check_int("n_train", n_train, 1)
     n_validation = check_int("n_validation", n_validation, 1)
     finalists = check_int("finalists", finalists, 1)
+    rs = [check_real("r_grid", r, 0.0, low_open=True) for r in r_grid]
+    qvs = [check_real("qv_grid", q, 0.0, low_open=True) for q in qv_grid]
+    if not rs or not qvs:
+        raise ValueError(f"r_grid={list(r_grid)} and qv_grid={list(qv_grid)} must not be empty")
+    head = {"task": task.id, "kind": kind, "n_train": n_train, "n_validation": n_validation}
+    rows: dict[tuple[float, float], dict[str, Any]] = {}
+    ck = None if checkpoint is None else Path(checkpoint)
+    if ck is not None and ck.exists():
+        try:
+            old = json.loads(ck.read_text())
+            same = {k: old.get(k) for k in head}
+            old_rows = list(old["scan"])
+            rows = {(float(r["R_scale"]), float(r["Qv_scale"])): r for r in old_rows}
+        except (ValueError, TypeError, KeyError, AttributeError) as e:
+            raise ValueError(f"checkpoint {ck} is not a scan of tune_lqr ({e!r})") from None
+        if same != head:
+            raise ValueError(f"checkpoint {ck} holds a scan of {same}, not of {head}")
+    elif ck is not None and not ck.parent.is_dir():
+        raise ValueError(f"checkpoint {ck}: its folder {ck.parent} does not exist")
+
+    def save() -> None:
+        if ck is not None:
+            atomic_write_text(ck, json.dumps({**head, "scan": list(rows.values())}, indent=1)
+                              + "\n")
+
+    pairs = [(float(r), float(q)) for r in rs for q in qvs]
+    todo = [pq for pq in pairs if pq not in rows]
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+        bar = tqdm(total=len(pairs), initial=len(pairs) - len(todo), desc=f"{task.name} {kind}")
     venv = make_vector_env(task.id, 1)
-    scan: list[dict[str, Any]] = []
-
-    def candidate(r: float, qv: float) -> None:
-        p, c = _score(task, lqr_controller(venv, kind, r, qv), TRAIN_SEED, n_train)
-        scan.append({"R_scale": float(r), "Qv_scale": float(qv), "train_P": p, "train_cvar": c})
-
     try:
-        for r in r_grid:
-            candidate(r, 1.0)
-        if kind == "lqr_ff":
-            best = min(scan, key=lambda row: (row["train_P"], row["train_cvar"]))
-            for qv in qv_grid:
-                candidate(best["R_scale"], qv)
-        ranked = sorted(scan, key=lambda row: (row["train_P"], row["train_cvar"]))[:finalists]
+        for r, qv in todo:
+            p, c = _score(task, lqr_controller(venv, kind, r, qv), TRAIN_SEED, n_train)
+            rows[(r, qv)] = {"R_scale": r, "Qv_scale": qv, "train_P": p, "train_cvar": c}
+            save()
+            if bar is not None:
+                bar.update()
+        ranked = sorted((rows[pq] for pq in pairs),
+                        key=lambda row: (row["train_P"], row["train_cvar"]))[:finalists]
         for row in ranked:
-            row["val_P"], row["val_cvar"] = _score(
-                task, lqr_controller(venv, kind, row["R_scale"], row["Qv_scale"]),
-                VALIDATION_SEED, n_validation)
+            if "val_P" not in row:
+                row["val_P"], row["val_cvar"] = _score(
+                    task, lqr_controller(venv, kind, row["R_scale"], row["Qv_scale"]),
+                    VALIDATION_SEED, n_validation)
+                save()
     finally:
         venv.close()
+        if bar is not None:
+            bar.close()
     sel = min(ranked, key=lambda row: (row["val_P"], row["val_cvar"]))
-    return {"R_scale": sel["R_scale"], "Qv_scale": sel["Qv_scale"], "scan": scan}
+    interior = (min(rs) < sel["R_scale"] < max(rs)) and (min(qvs) < sel["Qv_scale"] < max(qvs))
+    return {"R_scale": sel["R_scale"], "Qv_scale": sel["Qv_scale"], "interior": bool(interior),
+            "finalists": sorted(ranked, key=lambda row: (row["val_P"], row["val_cvar"])),
+            "scan": [rows[pq] for pq in pairs]}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m agents.suite_tuning TASK KIND``: :func:`tune_lqr` with a progress bar,
+    the selection printed (``--json``: the whole result), the scan kept in ``--out``."""
+    import argparse
+
+    ap = argparse.ArgumentParser(prog="python -m agents.suite_tuning",
+                                 description="Tune a suite task's LQR / LQR+ff gains "
+                                             "(full R x Qv scan; training seeds select, "
+                                             "validation seeds choose).")
+    ap.add_argument("task", help="task name or env id, e.g. Irregular")
+    ap.add_argument("kind", choices=("lqr", "lqr_ff"))
+    ap.add_argument("--out", type=Path, default=None,
+                    help="checkpoint JSON: written after every candidate, resumed from")
+    ap.add_argument("--r-grid", type=float, nargs="+", default=list(R_GRID))
+    ap.add_argument("--qv-grid", type=float, nargs="+", default=list(QV_GRID))
+    ap.add_argument("--n-train", type=int, default=128)
+    ap.add_argument("--n-validation", type=int, default=256)
+    ap.add_argument("--json", action="store_true", help="print the whole result as JSON")
+    args = ap.parse_args(argv)
+    try:
+        res = tune_lqr(args.task, args.kind, n_train=args.n_train,
+                       n_validation=args.n_validation, r_grid=args.r_grid,
+                       qv_grid=args.qv_grid, checkpoint=args.out, progress=not args.json)
+    except ValueError as e:
+        ap.error(str(e))
+    if args.json:
+        print(json.dumps(res))
+    else:
+        for r in res["finalists"]:
+            print(f"R x {r['R_scale']:g}  Qv x {r['Qv_scale']:g}: train P {r['train_P']:.4f} "
+                  f"CVaR {r['train_cvar']:.4f}; validation P {r['val_P']:.4f} "
+                  f"CVaR {r['val_cvar']:.4f}")
+        print(f"selected R x {res['R_scale']:g}, Qv x {res['Qv_scale']:g}"
+              + ("" if res["interior"] else "  (on the grid's edge: extend it)"))
+    return 0
 
 
 def shipped_task_policies(task: Task | str, directory: str | Path | None = None,
@@ -187,3 +275,7 @@ def ship_task_policy(run_dir: str | Path, task: Task | str, seed: int,
     meta["evaluation"] = regression_figures(dest, regression_settings(task))
     dest.with_suffix(".json").write_text(to_json(meta) + "\n")
     return meta
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -310,10 +310,12 @@ PROJECT_ALGOS = {"ppo_lagrangian": "agents.learners.lagrangian:PPOLagrangian",
                  "residual_ppo_lagrangian": "agents.learners.lagrangian:PPOLagrangian"}
 #: Learners acting through :class:`agents.learners.residual.ResidualVecEnv` on the task's
 #: tuned controller: their YAML keys ``residual_scale`` (s of the correction, > 0) and
-#: ``residual_base`` (``"lqr_ff"`` or ``"lqr"``) become the zoo's ``vec_env_wrapper``
-#: :func:`agents.learners.residual.residual_wrapper` (training and evaluation env alike).
+#: ``residual_base`` (``"lqr_ff"`` or ``"lqr"``) and ``residual_gains`` (``{R_scale: ..,
+#: Qv_scale: ..}`` of the base; default the task's tuned gains in ``lqr.yml``) become the
+#: zoo's ``vec_env_wrapper`` :func:`agents.learners.residual.residual_wrapper` (training and
+#: evaluation env alike).
 RESIDUAL_ALGOS = frozenset({"residual_ppo_lagrangian"})
-RESIDUAL_KEYS = ("residual_scale", "residual_base")
+RESIDUAL_KEYS = ("residual_scale", "residual_base", "residual_gains")
 
 
 def register_algorithms() -> dict[str, type]:
@@ -425,6 +427,13 @@ def algo_hyperparams(algo: str, env_id: str, overrides: Mapping[str, Any] | None
                                           low_open=True)
     if "residual_base" in hp:
         check_choice("residual_base", hp["residual_base"], ("lqr", "lqr_ff"))
+    if "residual_gains" in hp:
+        g = hp["residual_gains"]
+        if not isinstance(g, dict) or set(g) != {"R_scale", "Qv_scale"}:
+            raise ValueError(f"residual_gains must be a mapping with keys R_scale and "
+                             f"Qv_scale, got {g!r}")
+        hp["residual_gains"] = {k: check_real(f"residual_gains.{k}", v, 0.0, low_open=True)
+                                for k, v in g.items()}
     if "budget" in hp:  # before any folder is written (the learner checks it again)
         from agents.learners.lagrangian import check_budget
 
@@ -479,7 +488,7 @@ def _experiment_class() -> type:
           ``out/<env_id>/`` (its ``params_path`` layout).
 
         A residual learner (:data:`RESIDUAL_ALGOS`) has its ``residual_scale`` /
-        ``residual_base`` turned into the zoo's ``vec_env_wrapper``
+        ``residual_base`` / ``residual_gains`` turned into the zoo's ``vec_env_wrapper``
         (:func:`agents.learners.residual.residual_wrapper`, innermost), so the training and
         the evaluation env both act as clip(u_base + s r); ``self.residual`` records it.
         """
@@ -519,13 +528,16 @@ def _experiment_class() -> type:
 
                 scale = float(hyperparams.pop("residual_scale", 1.0))
                 kind = hyperparams.pop("residual_base", "lqr_ff")
-                _, info = base_controller(self.env_name.gym_id, kind)
+                gains = hyperparams.pop("residual_gains", None)
+                _, info = base_controller(self.env_name.gym_id, kind, gains)
                 self.residual = {"scale": scale, "base": info}
                 extra = hyperparams.get("vec_env_wrapper") or []
                 extra = extra if isinstance(extra, list) else [extra]
+                wrap = {"task": self.env_name.gym_id, "scale": scale, "base": kind}
+                if gains is not None:
+                    wrap["gains"] = dict(gains)
                 hyperparams["vec_env_wrapper"] = [
-                    {"agents.learners.residual.residual_wrapper":
-                     {"task": self.env_name.gym_id, "scale": scale, "base": kind}}, *extra]
+                    {"agents.learners.residual.residual_wrapper": wrap}, *extra]
             return super()._preprocess_hyperparams(hyperparams)
 
         def setup_experiment(self) -> Any:

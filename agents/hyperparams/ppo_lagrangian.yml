@@ -12,7 +12,8 @@
 #   cost_start       steps per episode whose costs do not count: 100 = the 50 s start of
 #                    the suite's headline (steady) window, so J_c is the headline P
 #
-# budget 0.15: below the tuned LQR+ff's steady-window P = 0.236 (suite measurement).
+# budget 0.15: below the tuned LQR+ff's steady-window P = 0.236 (suite measurement with the
+# first baselines; the re-tuned LQR+ff of 2026-12-24 scores 0.225).
 #
 #   offshore-gym / python: agents.learners.train_learner("ppo_lagrangian",
 #       "OffshoreCraneLimitedTagline-v1", seed=0, out_dir="runs/ppo_lagrangian_s0")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -31,7 +32,10 @@ def compare_on_task(task: str, controllers: Mapping[str, object], out: str | os.
 
     task_ = get_task(task)
     base, _ = task_controllers(task_, ppo=with_ppo)
-    ppos = {k: v for k, v in base.items() if k.startswith("ppo")} if with_ppo else {}
+    # the plain PPOs only (ppo_s<k>): task_controllers also lists the shipped learners,
+    # e.g. ppo_lagrangian_s<k>, which are not references of the paired comparison
+    ppos = ({k: v for k, v in base.items() if re.fullmatch(r"ppo_s\d+", k)}
+            if with_ppo else {})
     ctrls = {baseline: base[baseline], **ppos, **controllers}
     res = evaluate_task(task_, ctrls, TEST_SEED if seed is None else seed, n_episodes,
                         baseline=baseline, keep_traces=bool(ppos))

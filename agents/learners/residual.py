@@ -14,7 +14,8 @@ issue 12's first PPO-Lagrangian).
 * :class:`ResidualVecEnv` -- the env seen by the learner: its action is the residual;
 * :class:`ResidualPolicy` -- the batched controller obs -> action of a trained residual
   (what the suite evaluates);
-* :func:`base_controller` -- the tuned LQR+ff of the task of an env id, with its record.
+* :func:`base_controller` -- the tuned LQR+ff of the task of an env id (or the one of given
+  gains, ``residual_gains`` in the YAML), with its record.
 """
 
 from __future__ import annotations
@@ -29,22 +30,42 @@ from offshore_gym.validators import check_real
 __all__ = ["ResidualPolicy", "ResidualVecEnv", "base_controller", "residual_wrapper"]
 
 
-def base_controller(env_id: str, kind: str = "lqr_ff") -> tuple[Any, dict[str, Any]]:
-    """The tuned ``kind`` controller of the suite task with Gymnasium id ``env_id`` (a task
-    name works too) and its description ``{"kind", "R_scale", "Qv_scale", "task"}``.
+def base_controller(env_id: str, kind: str = "lqr_ff",
+                    gains: dict[str, float] | None = None) -> tuple[Any, dict[str, Any]]:
+    """The ``kind`` controller of the suite task with Gymnasium id ``env_id`` (a task name
+    works too) and its description ``{"kind", "R_scale", "Qv_scale", "task"}``: the task's
+    tuned one (``agents/hyperparams/lqr.yml``), or with ``gains`` (``{"R_scale",
+    "Qv_scale"}``, e.g. those recorded beside a trained residual) the one designed with
+    those.
 
     Raises
     ------
     ValueError
-        If ``env_id`` is not a suite task (the message lists them) or ``kind`` is unknown.
+        If ``env_id`` is not a suite task (the message lists them), ``kind`` is unknown or
+        ``gains`` lacks a key.
     """
     from agents.suite import get_task, task_controllers
+    from agents.suite_episodes import make_vector_env
+    from agents.suite_tuning import lqr_controller
 
     if kind not in ("lqr", "lqr_ff"):
         raise ValueError(f"base kind must be 'lqr' or 'lqr_ff', got {kind!r}")
     task = get_task(env_id)
-    ctrls, info = task_controllers(task, ppo=False)
-    return ctrls[kind], {**info[kind], "task": task.name}
+    if gains is None:
+        ctrls, info = task_controllers(task, ppo=False)
+        return ctrls[kind], {**info[kind], "task": task.name}
+    if not isinstance(gains, dict) or set(gains) != {"R_scale", "Qv_scale"}:
+        raise ValueError(f"gains must be a mapping with exactly the keys R_scale and Qv_scale, "
+                         f"got {gains!r}")
+    for k, v in gains.items():
+        check_real(f"gains[{k!r}]", v, 0.0, low_open=True)
+    venv = make_vector_env(task.id, 1)
+    try:
+        ctrl = lqr_controller(venv, kind, gains["R_scale"], gains["Qv_scale"])
+    finally:
+        venv.close()
+    return ctrl, {"kind": kind, "R_scale": float(gains["R_scale"]),
+                  "Qv_scale": float(gains["Qv_scale"]), "task": task.name}
 
 
 def _combine(base: np.ndarray, residual: np.ndarray, scale: float) -> np.ndarray:
@@ -122,10 +143,11 @@ class ResidualPolicy:
         return f"ResidualPolicy({self.name}, scale={self.scale:g}, base={self.base!r})"
 
 
-def residual_wrapper(venv: VecEnv, task: str, scale: float = 1.0,
-                     base: str = "lqr_ff") -> ResidualVecEnv:
-    """:class:`ResidualVecEnv` on the tuned ``base`` of ``task`` (a suite task name or id):
-    the form rl-zoo3's ``vec_env_wrapper`` hyperparameter calls, ``wrapper(venv, **kwargs)``
+def residual_wrapper(venv: VecEnv, task: str, scale: float = 1.0, base: str = "lqr_ff",
+                     gains: dict[str, float] | None = None) -> ResidualVecEnv:
+    """:class:`ResidualVecEnv` on the ``base`` of ``task`` (a suite task name or id; its
+    tuned gains, or ``gains``, :func:`base_controller`): the form rl-zoo3's
+    ``vec_env_wrapper`` hyperparameter calls, ``wrapper(venv, **kwargs)``
     (``vec_env_wrapper: [{agents.learners.residual.residual_wrapper: {task: ...}}]``)."""
-    ctrl, _ = base_controller(task, base)
+    ctrl, _ = base_controller(task, base, gains)
     return ResidualVecEnv(venv, ctrl, scale)

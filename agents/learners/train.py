@@ -53,9 +53,10 @@ ALGOS: dict[str, tuple[str, str, tuple[str, ...]]] = {
 PLAIN_ALGOS = ("ppo", "sac", "td3")
 #: Learners acting through :class:`~agents.learners.residual.ResidualVecEnv` on the tuned
 #: LQR+ff, and their own keys (``residual_scale``: s of the correction; ``residual_base``:
-#: ``"lqr_ff"`` or ``"lqr"``).
+#: ``"lqr_ff"`` or ``"lqr"``; ``residual_gains``: ``{R_scale, Qv_scale}`` of the base,
+#: default the task's tuned ones).
 RESIDUAL_ALGOS: dict[str, tuple[str, ...]] = {
-    "residual_ppo_lagrangian": ("residual_scale", "residual_base"),
+    "residual_ppo_lagrangian": ("residual_scale", "residual_base", "residual_gains"),
 }
 
 
@@ -199,11 +200,13 @@ def load_policy(path: str | os.PathLike, env_id: str) -> Any:
 
     res = meta.get("residual") or {}
     base_info = res.get("base") or {}
-    base, now = base_controller(env_id, base_info.get("kind", "lqr_ff"))
-    for key in ("R_scale", "Qv_scale"):
-        if key in base_info and base_info[key] != now.get(key):
-            raise ValueError(f"policy {zip_path} was trained on a base with {key}="
-                             f"{base_info[key]!r}, the tuned one is now {now.get(key)!r}")
+    # the base the residual was trained on (its recorded gains), not today's tuned one
+    has = [k for k in ("R_scale", "Qv_scale") if k in base_info]
+    if len(has) == 1:
+        raise ValueError(f"policy {zip_path}: its record {meta_path} gives the base's {has[0]} "
+                         "but not both R_scale and Qv_scale")
+    gains = {k: base_info[k] for k in ("R_scale", "Qv_scale")} if has else None
+    base, _ = base_controller(env_id, base_info.get("kind", "lqr_ff"), gains)
     return ResidualPolicy(base, load_weights(zip_path), float(res.get("scale", 1.0)),
                           name=zip_path.stem)
 

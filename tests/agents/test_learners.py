@@ -221,7 +221,9 @@ def test_residual_env_adds_the_correction_to_the_base_and_clips():
     env = ResidualVecEnv(inner, base, scale=0.5)
     env.reset()
     env.step(np.zeros((2, 2), np.float32))  # zero residual: exactly the baseline's action
-    np.testing.assert_array_equal(inner.actions[-1], base(obs))
+    # on the observations the env passes on (float32: base(obs) of the float64 ones can
+    # differ in the last bit)
+    np.testing.assert_array_equal(inner.actions[-1], base(inner.obs))
     r = np.array([[0.4, -3.0], [1.0, 0.2]], np.float32)  # -3 is clipped to -1 first
     env.step(r)
     want = np.clip(base(obs).astype(np.float64) + 0.5 * np.clip(r, -1, 1), -1, 1)
@@ -272,7 +274,10 @@ def test_residual_run_starts_at_the_baseline_and_loads_checked(tiny_residual, tm
     assert record["residual"]["scale"] == 1.0
     pol = load_policy(out / "model.zip", TASK_ID)
     assert isinstance(pol, ResidualPolicy)
-    base, _ = base_controller(TASK_ID)
+    # the YAML's LimitedTagline entry pins the base the shipped residuals were trained on
+    gains = record["residual"]["base"]
+    assert (gains["R_scale"], gains["Qv_scale"]) == (3.0, 0.1)
+    base, _ = base_controller(TASK_ID, "lqr_ff", {k: gains[k] for k in ("R_scale", "Qv_scale")})
     obs = np.random.default_rng(2).normal(size=(32, 6)) * [1, 0.3, 0.05, 0.03, 1, 1]
     # SB3's orthogonal init gives the action head gain 0.01; after one tiny update the
     # correction stays a small fraction of the action range
@@ -345,19 +350,25 @@ def test_cvar_cost_telescopes_to_the_episode_excess():
 
 
 @pytest.mark.slow
-def test_zero_residual_scores_as_the_baseline_against_the_ppos(tmp_path):
+@pytest.mark.parametrize("task, n", [("LimitedTagline", 6), ("Mismatch", 2)])
+def test_zero_residual_scores_as_the_baseline_against_the_ppos(tmp_path, task, n):
+    # Mismatch also ships ppo_lagrangian_s<k> learners beside the plain ppo_s<k>: only the
+    # plain ones are references of paired_vs_ppo (the learners once matched the "ppo" prefix)
     from agents.learners.evaluate import compare_on_task
     from agents.learners.residual import ResidualPolicy, base_controller
 
-    base, _ = base_controller("LimitedTagline")
+    base, _ = base_controller(task)
     zero = ResidualPolicy(base, FixedResidual([0.0, 0.0]), 1.0)
-    data = compare_on_task("LimitedTagline", {"zero_residual": zero}, tmp_path / "e.json",
-                           n_episodes=6, with_ppo=True)
-    # the same actions on the same episodes: the paired difference is exactly zero
-    steady = data["paired"]["zero_residual"]["nominal"]["steady"]
-    assert steady["difference"] == 0.0 and steady["only_a"] == steady["only_b"] == 0
-    p_base = data["headline"]["lqr_ff"]["p_alpha"]["estimate"]
-    for ref, by_plant in data["paired_vs_ppo"]["zero_residual"].items():
-        want = p_base - data["headline"][ref]["p_alpha"]["estimate"]
-        assert by_plant["nominal"]["difference"] == pytest.approx(want)
-    assert set(data["paired_vs_ppo"]["zero_residual"]) == {"ppo_s0", "ppo_s1", "ppo_s2"}
+    data = compare_on_task(task, {"zero_residual": zero}, tmp_path / "e.json",
+                           n_episodes=n, with_ppo=True)
+    refs = data["paired_vs_ppo"]["zero_residual"]
+    assert set(refs) == {"ppo_s0", "ppo_s1", "ppo_s2"}
+    met = data["metrics"]
+    for plant, windows in data["paired"]["zero_residual"].items():
+        # the same actions on the same episodes: the paired difference is exactly zero
+        steady = windows["steady"]
+        assert steady["difference"] == 0.0 and steady["only_a"] == steady["only_b"] == 0
+        p_base = met["lqr_ff"][plant]["steady"]["p_alpha"]["estimate"]
+        for ref, by_plant in refs.items():
+            want = p_base - met[ref][plant]["steady"]["p_alpha"]["estimate"]
+            assert by_plant[plant]["difference"] == pytest.approx(want)

@@ -229,7 +229,10 @@ def test_learners_train_through_the_offshore_gym_command(algo, tmp_path, capsys)
         assert config["residual"]["base"]["kind"] == "lqr_ff"
         assert config["residual"]["scale"] == 1.0
         assert isinstance(pol, ResidualPolicy)
-        base, _ = base_controller(LEARNER_TASK)
+        gains = config["residual"]["base"]  # the YAML pins R x 3, Qv x 0.1 on this task
+        assert (gains["R_scale"], gains["Qv_scale"]) == (3.0, 0.1)
+        base, _ = base_controller(LEARNER_TASK, "lqr_ff",
+                                  {k: gains[k] for k in ("R_scale", "Qv_scale")})
         # the orthogonal init's action gain 0.01: one tiny update leaves a small correction
         assert 0 < np.max(np.abs(pol(obs) - base(obs))) < 0.1
     else:
