@@ -5,8 +5,8 @@ white noise sigma = 0.08, as the README's first calibration; Irregular and Swell
 registered ids, a JONSWAP sea, for which the closed-loop LSL is run with both orders of its
 fitted sea filter, :mod:`analysis.risk.sea_filter`).
 Policy: the tuned LQR + feedforward (LimitedTagline: R x 3, velocity weights of Q x 0.1, the
-suite measurements; other tasks: :func:`agents.learners.residual.base_controller`), or a
-PPO zip (``--ppo``).  Event: info["cost"] = 1 at one of
+first suite selection; other tasks: :func:`agents.learners.residual.base_controller`, the
+selection in lqr.yml; ``--lqr-gains R QV``: those scales), or a PPO zip (``--ppo``).  Event: info["cost"] = 1 at one of
 the next ceil(h / T_c) control steps, h = ``--horizon`` (default 30 s, a wave group).
 
 Estimators: the closed-loop LSL (:class:`analysis.risk.closed_loop.ClosedLoopLSL`, Rice
@@ -113,6 +113,11 @@ def main() -> None:
                     help="an SB3 PPO zip: study its closed loop instead of the LQR+ff's")
     ap.add_argument("--jacobian", choices=("analytic", "torch-func"), default="analytic",
                     help="how an MLP policy is linearized (PPO only)")
+    ap.add_argument("--lqr-gains", type=float, nargs=2, default=None,
+                    metavar=("R_SCALE", "QV_SCALE"),
+                    help="the LQR+ff designed with these scales (agents.suite_tuning."
+                         "lqr_controller) instead of the default one, e.g. 5 0.3 for "
+                         "LimitedTagline's re-tuned selection")
     ap.add_argument("--out", type=Path, default=Path("results/closed_loop_risk"))
     args = ap.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
@@ -126,7 +131,11 @@ def main() -> None:
     task = env.unwrapped.task
     jonswap = task.forcing.noise == "jonswap"
     if args.ppo is None:
-        if args.task == "LimitedTagline":
+        if args.lqr_gains is not None:
+            from agents.suite_tuning import lqr_controller
+
+            ctrl = lqr_controller(env, "lqr_ff", *args.lqr_gains)
+        elif args.task == "LimitedTagline":
             ctrl = tuned_lqr_ff(env)
         else:
             from agents.learners.residual import base_controller
