@@ -7,7 +7,8 @@ fitted sea filter, :mod:`analysis.risk.sea_filter`).
 Policy: the tuned LQR + feedforward (LimitedTagline: R x 3, velocity weights of Q x 0.1, the
 first suite selection; other tasks: :func:`agents.learners.residual.base_controller`, the
 selection in lqr.yml; ``--lqr-gains R QV``: those scales), or a PPO zip (``--ppo``).
-Event: info["cost"] = 1 at one of the next ceil(h / T_c) control steps, h = ``--horizon`` (default 30 s, a wave group).
+Event: info["cost"] = 1 at one of the next ceil(h / T_c) control steps, h = ``--horizon``
+(default 30 s, a wave group).
 
 Estimators: the closed-loop LSL (:class:`analysis.risk.closed_loop.ClosedLoopLSL`, Rice
 and peak forms), the safety critic (:class:`agents.safety_critic.SafetyCritic`) trained on
