@@ -428,12 +428,9 @@ def algo_hyperparams(algo: str, env_id: str, overrides: Mapping[str, Any] | None
     if "residual_base" in hp:
         check_choice("residual_base", hp["residual_base"], ("lqr", "lqr_ff"))
     if "residual_gains" in hp:
-        g = hp["residual_gains"]
-        if not isinstance(g, dict) or set(g) != {"R_scale", "Qv_scale"}:
-            raise ValueError(f"residual_gains must be a mapping with keys R_scale and "
-                             f"Qv_scale, got {g!r}")
-        hp["residual_gains"] = {k: check_real(f"residual_gains.{k}", v, 0.0, low_open=True)
-                                for k, v in g.items()}
+        from agents.learners.residual import check_gains
+
+        hp["residual_gains"] = check_gains("residual_gains", hp["residual_gains"])
     if "budget" in hp:  # before any folder is written (the learner checks it again)
         from agents.learners.lagrangian import check_budget
 

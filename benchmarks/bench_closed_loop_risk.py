@@ -48,7 +48,6 @@ import gymnasium
 import numpy as np
 
 import offshore_gym  # noqa: F401 (registers the ids)
-from agents.lqr import LQRController, linearize
 from agents.ppo import observation_scale
 from agents.safety_critic import SafetyCritic, rollout_dataset
 from analysis.risk import TABLE_PATH, LSLRiskEstimator, RiskTable, auc
@@ -57,17 +56,6 @@ from analysis.risk.closed_loop import ClosedLoopLSL, LinearFeedback, closed_loop
 
 # LimitedTagline (offshore_gym/envs/tasks.py): 250 kN tagline, white noise sigma = 0.08
 LIMITED = ("OffshoreCrane-v0", {"max_tagline": 2.5e5, "sigma": 0.08})
-
-
-def tuned_lqr_ff(env: object) -> LQRController:
-    """LQR + feedforward with R x 3 and the velocity weights of Q x 0.1 (the best of the
-    suite's grid on LimitedTagline)."""
-    base = env.unwrapped
-    q = np.array(base.Q, dtype=np.float64)
-    q[2, 2] *= 0.1
-    q[3, 3] *= 0.1
-    return LQRController(linearize(base.params, base.forcing, base.B_force), q,
-                         3.0 * np.array(base.R), feedforward=True)
 
 
 def cost_per_state(fn: object, obs: np.ndarray, repeat: int) -> dict[str, float]:
@@ -132,12 +120,12 @@ def main() -> None:
     task = env.unwrapped.task
     jonswap = task.forcing.noise == "jonswap"
     if args.ppo is None:
-        if args.lqr_gains is not None:
-            from agents.suite_tuning import lqr_controller
+        from agents.suite_tuning import lqr_controller
 
+        if args.lqr_gains is not None:
             ctrl = lqr_controller(env, "lqr_ff", *args.lqr_gains)
-        elif args.task == "LimitedTagline":
-            ctrl = tuned_lqr_ff(env)
+        elif args.task == "LimitedTagline":  # the first suite selection, R x 3, Qv x 0.1
+            ctrl = lqr_controller(env, "lqr_ff", 3.0, 0.1)
         else:
             from agents.learners.residual import base_controller
 

@@ -27,7 +27,8 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from offshore_gym.validators import check_real
 
-__all__ = ["ResidualPolicy", "ResidualVecEnv", "base_controller", "residual_wrapper"]
+__all__ = ["ResidualPolicy", "ResidualVecEnv", "base_controller", "check_gains",
+           "residual_wrapper"]
 
 
 def base_controller(env_id: str, kind: str = "lqr_ff",
@@ -54,18 +55,23 @@ def base_controller(env_id: str, kind: str = "lqr_ff",
     if gains is None:
         ctrls, info = task_controllers(task, ppo=False)
         return ctrls[kind], {**info[kind], "task": task.name}
-    if not isinstance(gains, dict) or set(gains) != {"R_scale", "Qv_scale"}:
-        raise ValueError(f"gains must be a mapping with exactly the keys R_scale and Qv_scale, "
-                         f"got {gains!r}")
-    for k, v in gains.items():
-        check_real(f"gains[{k!r}]", v, 0.0, low_open=True)
+    gains = check_gains("gains", gains)
     venv = make_vector_env(task.id, 1)
     try:
         ctrl = lqr_controller(venv, kind, gains["R_scale"], gains["Qv_scale"])
     finally:
         venv.close()
-    return ctrl, {"kind": kind, "R_scale": float(gains["R_scale"]),
-                  "Qv_scale": float(gains["Qv_scale"]), "task": task.name}
+    return ctrl, {"kind": kind, **gains, "task": task.name}
+
+
+def check_gains(name: str, gains: object) -> dict[str, float]:
+    """``{"R_scale": r, "Qv_scale": q}`` with r, q > 0 (exactly those keys), as floats; a
+    ValueError / TypeError naming ``name`` otherwise."""
+    if not isinstance(gains, dict) or set(gains) != {"R_scale", "Qv_scale"}:
+        raise ValueError(f"{name} must be a mapping with exactly the keys R_scale and "
+                         f"Qv_scale, got {gains!r}")
+    return {k: check_real(f"{name}.{k}", gains[k], 0.0, low_open=True)
+            for k in ("R_scale", "Qv_scale")}
 
 
 def _combine(base: np.ndarray, residual: np.ndarray, scale: float) -> np.ndarray:
